@@ -49,7 +49,7 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until):
     5. qa: report.html + qa.json;  6. show: a picture of one sample.
 
     A garment whose drape misses a quality gate is a failed sample (reported, not kept); the
-    demo goes on with the others. Rerunning resumes: finished stages and samples are skipped.
+    demo draws further garments of the same seed until N pass (at most 3N draws) and goes on. Rerunning resumes: finished stages and samples are skipped.
     """
     from gcdts.describe import describe_path, format_summary
     from gcdts.validation import validate_paths
@@ -73,13 +73,20 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until):
 
     garments = out / "garments"
     dataset = out / "dataset"
-    _stage("2. synth: built-in garments on Anny bodies, draped",
-           ["synth", "--n", str(n_garments), "--seed", str(seed), "--out", str(garments),
-            "--workers", str(workers), "--skip-failed"], ok_codes=(0, 1))
-    made = sorted(p.name for p in (garments / "samples").iterdir() if p.is_dir()) \
-        if (garments / "samples").is_dir() else []
+    # A drawn garment whose drape misses a gate is a failed sample (recorded, not kept): draw
+    # further garments (the next ids of the same seed) until N pass, at most 3N draws.
+    made: list[str] = []
+    drawn, max_draws = 0, 3 * n_garments
+    while len(made) < n_garments and drawn < max_draws:
+        want = min(n_garments - len(made), max_draws - drawn)
+        _stage(f"2. synth: built-in garments on Anny bodies, draped (draws {drawn}-{drawn + want - 1})",
+               ["synth", "--n", str(want), "--start", str(drawn), "--seed", str(seed), "--out",
+                str(garments), "--workers", str(workers), "--skip-failed"], ok_codes=(0, 1))
+        drawn += want
+        made = sorted(p.name for p in (garments / "samples").iterdir() if p.is_dir()) \
+            if (garments / "samples").is_dir() else []
     if not made:
-        raise click.ClickException("no garment passed the drape quality gates; see "
+        raise click.ClickException(f"none of {drawn} garments passed the drape quality gates; see "
                                    f"{garments / 'manifest.jsonl'} for the reasons")
     if until == "synth":
         return
@@ -99,7 +106,7 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until):
            ["show", str(dataset / "samples" / first), "--out", str(out / f"{first}.png")])
     qa = json.loads((dataset / "qa" / "qa.json").read_text())
     c = qa["counts"]
-    click.echo(f"\n== done: {len(made)} of {n_garments} garments draped, {c['samples_complete']} rendered and "
+    click.echo(f"\n== done: {len(made)} garments draped ({drawn} drawn), {c['samples_complete']} rendered and "
                f"annotated, QA: {c['samples_with_errors']} with errors, "
                f"{c['samples_with_warnings_only']} with warnings only")
     click.echo(f"   garments (GCD format): {garments / 'samples'}\n   dataset: {dataset}\n"

@@ -26,17 +26,21 @@ import click
 @click.option("--skip-failed", is_flag=True, help="Do not retry samples that failed before.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
+@click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
+              help="Override a NewtonConfig field (e.g. sew_frames=40); repeatable.")
 def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
-              keep_failed):
+              keep_failed, solver_set):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
     garment program sized from its measurements, draped with Newton's Style3D on the CPU and
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
     that misses a quality gate is recorded as failed in manifest.jsonl (nothing written).
     Reruns skip finished samples. Exits 1 if any sample failed."""
-    from gcdts.cli.drape import run_jobs
+    from gcdts.cli.drape import parse_solver_set, run_jobs
     from gcdts.drape.synth_job import sample_ids
 
-    solver = {"max_frames": max_frames} if max_frames else {}
+    solver = parse_solver_set(solver_set)
+    if max_frames:
+        solver["max_frames"] = max_frames
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
             "solver": solver, "keep_failed": keep_failed}
     jobs = [(sid, {**base, "id": sid}) for sid in sample_ids(n, seed, start)]

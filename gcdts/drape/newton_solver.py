@@ -68,18 +68,22 @@ class NewtonConfig:
     grow_friction: float = 0.1        # the same while the body grows (cloth must slide outward)
     damping: float = 0.05             # fraction of velocity removed per substep
     smooth_iterations: int = 200      # Laplacian smoothing of the starting body
-    grow_start: int = 10              # frame the body starts growing back
-    grow_end: int = 60                # frame it has its real shape
+    grow_start: int = 0               # frame the body starts growing back
+    grow_end: int = 25                # frame it has its real shape (while the seams close)
     attach_pull: float = 0.3          # m/s horizontal pull of the waist toward the body axis
     attach_pull_start: int = 60       # frame the inward pull starts (after growth: a ring pulled
                                       # onto the thin body would be stretched as the body grows)
     attach_drop: float = 0.0          # m the held waist height is lowered over the growth phase
     attach_hold: int = 10_000         # frame until which the waist is also held at its height
+    attach_floor_from: int = 40       # from this frame the hold is a floor (the waist may rise)
     attach_release: int = 10_000      # frame the waist attachment is released (never: GCD keeps it)
     relax_frames: int = 0             # final frames with stiffer, better-converged cloth
     relax_stiffness: float = 10.0     # × stretch_ke during the relaxation
     relax_iterations: int = 8
     settle_speed: float = 0.1         # m/s: settled when the 95th-percentile speed is below this
+    sew_frames: int = 30              # frames over which the rest shape morphs from the box mesh
+                                      # to the panels (staged sewing, gcdts.drape.sewing); 0: off
+    sew_gravity: float = 0.0          # gravity scale while sewing
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -138,9 +142,13 @@ def _define_kernels(wp):
             s = 0.0
         y = x[1]
         vel = v[i]
-        if hold != 0:
+        if hold == 1:
             y = height[k]
             vel = wp.vec3(vel[0], 0.0, vel[2])
+        if hold == 2 and y < height[k]:
+            # a floor: the waist may ride up (a band stretched over the hips), not slide down
+            y = height[k]
+            vel = wp.vec3(vel[0], wp.max(vel[1], 0.0), vel[2])
         if ln > 1.0e-9:
             x = wp.vec3(x[0] - dx / ln * s, y, x[2] - dz / ln * s)
         q[i] = x
@@ -158,7 +166,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
              panel_faces: np.ndarray, body_vertices: np.ndarray, body_faces: np.ndarray,
              attach: np.ndarray, config: NewtonConfig | None = None,
              waist_height: float | None = None,
-             progress=None, history: list | None = None) -> SimResult:
+             progress=None, history: list | None = None, on_frame=None) -> SimResult:
     """Drape a sewn mesh on a body.
 
     ``positions`` [n, 3] m initial (welded) vertices; ``faces`` [F, 3] into them;
@@ -167,6 +175,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     ``body_faces`` [G, 3]; ``attach`` [A] welded ids held at the waist (may be empty);
     ``waist_height`` (m): the body's waist level the attached ring is moved to (its median
     height; the ring keeps its shape) while the body grows, as GCD's drapes end near it.
+    ``on_frame(frame, positions [n, 3] m)``: optional per-frame observer (diagnostics).
     """
     cfg = config or NewtonConfig()
     wp = _warp()
@@ -204,6 +213,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     v = wp.zeros(n, dtype=wp.vec3)
     wp.launch(_collide_kernel, n, [mesh.id, q, v, cfg.thickness, 0.0, 0.05])
     state0.particle_q.assign(q)
+    morph = None
+    if cfg.sew_frames > 0:
+        from gcdts.drape.sewing import RestMorph
+        morph = RestMorph(q.numpy().astype(np.float64), np.asarray(faces), np.asarray(panel_uv),
+                          np.asarray(panel_faces))
+        model.tri_poses.assign(morph.inverse_rest(0.0).astype(np.float32))
+        model.set_gravity((0.0, -9.81 * cfg.sew_gravity, 0.0))
 
     attach = np.asarray(attach, np.int64)
     if len(attach):
@@ -227,6 +243,10 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             solver = SolverStyle3D(model, config=SolverStyle3D.Config(
                 iterations=cfg.relax_iterations))
             solver.collision = None
+        if morph is not None and frame <= cfg.sew_frames + 1:
+            model.tri_poses.assign(morph.inverse_rest(frame / cfg.sew_frames).astype(np.float32))
+            if frame == cfg.sew_frames + 1:
+                model.set_gravity((0.0, -9.81, 0.0))
         g = np.clip((frame - cfg.grow_start) / max(1, cfg.grow_end - cfg.grow_start), 0.0, 1.0)
         if len(attach) and g <= 1.0 and (cfg.attach_drop or waist_height is not None):
             shift = -cfg.attach_drop
@@ -245,7 +265,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                 wp.launch(_attach_kernel, len(attach), [mesh.id, ids, heights, axis,
                                                         cfg.attach_pull * dt * (frame >= cfg.attach_pull_start),
                                                         2.0 * cfg.thickness,
-                                                        int(frame <= cfg.attach_hold),
+                                                        (0 if frame > cfg.attach_hold else
+                                                         2 if frame >= cfg.attach_floor_from else 1),
                                                         state0.particle_q, state0.particle_qd])
             fric = cfg.grow_friction if frame <= cfg.grow_end else cfg.friction
             wp.launch(_collide_kernel, n, [mesh.id, state0.particle_q, state0.particle_qd,
@@ -259,6 +280,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         cur = state0.particle_q.numpy().copy()
         sp = np.linalg.norm(cur - prev, axis=1) * cfg.fps
         prev = cur
+        if on_frame is not None:
+            on_frame(frame, cur)
         if history is not None:
             history.append((float(np.median(sp)), float(np.percentile(sp, 95)),
                             float(np.percentile(sp, 99)), float(sp.max()), int(np.argmax(sp))))

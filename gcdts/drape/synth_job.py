@@ -54,9 +54,13 @@ def synth_task(payload: dict) -> dict:
     bv = body.vertices * 100.0
     shift = max(0.0, -float(bv[:, 1].min()))
     bv[:, 1] += shift
+    # Built-in programs place the waist ring at its height on this body (a dress's waistband
+    # top sits half a band above the waist): the ring is held where it was placed. (Moving it
+    # to the waist level pulled dress bodices 3-4 cm down: 9% vertical stretch.)
+    ring = box.labelled_vertices("lower_interface")
+    waist = float(np.median(box.welded_vertices[ring, 1])) + shift if len(ring) else None
     result = drape_box_mesh(box, bv, body.faces, config=NewtonConfig(**payload.get("solver", {})),
-                            sdf=BodySDF(bv, body.faces),
-                            waist_level_cm=float(meas["_waist_level"]) + shift)
+                            sdf=BodySDF(bv, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
     record = {"id": sid, "stage": "synth", "family": family, "body": body.name,
               "n_vertices": int(len(box.vertices)), "n_panels": len(pattern.panels),
