@@ -12,10 +12,15 @@ What this adapter adds around it, each measured on real GCD garments (docs/drapi
   for a static body mesh here (DRAPING.md's probe saw the garment fall through the body);
 - **body smoothing**, as GCD's simulator does: the sim starts on a Laplacian-smoothed (thinner)
   body, so GCD-style seams merged at the mean of their copies do not start inside the body, and
-  the body grows back to its real shape over ``grow_frames``;
+  the body grows back to its real shape over frames ``grow_start``–``grow_end``;
+- **staged sewing** (:mod:`gcdts.drape.sewing`): the rest shape of every triangle morphs from
+  its box-mesh shape to its panel shape over ``sew_frames``, gravity off, while the body grows,
+  so seams close at a set pace around the full-size body instead of within a frame or two;
 - **waist attachment** of ``lower_interface`` vertices: moved to the body's waist level while
   the body grows, held at that height, and pulled horizontally toward the body axis while off
   the body (released, the waist of the GCD pants sample slid 27 cm down: the hold stays on);
+  from ``attach_floor_from`` the hold is a floor: the waist may ride up (a tall straight
+  waistband sized to the waist, placed over the hips) but not slide down;
 - damping and an early stop once the garment has settled.
 
 Units inside: metres, seconds, y up (the garment frame / 100).
@@ -289,5 +294,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         if frame >= cfg.min_frames and speed < cfg.settle_speed and relax_from is None:
             settled = True
             break
+    if relax_from is not None:
+        # a relaxation runs to max_frames: settled is judged on its last frame
+        settled = speed < cfg.settle_speed
     return SimResult(state0.particle_q.numpy().astype(np.float64), frame,
                      time.perf_counter() - t_start, settled, speed, history)
