@@ -1,4 +1,5 @@
-"""Staged sewing: rest shapes morph from the stretched box-mesh triangles to the flat panels."""
+"""Staged sewing (rest shapes morph from the stretched box-mesh triangles to the flat panels) and
+the waist hold / floor of the Newton adapter."""
 
 from __future__ import annotations
 
@@ -71,3 +72,34 @@ def test_unchanged_triangles_keep_their_shape_throughout(strip):
     m = RestMorph(start, faces, uv, faces)
     for t in (0.0, 0.5, 1.0):
         np.testing.assert_allclose(m.inverse_rest(t), np.linalg.inv(m.d_panel), atol=1e-9)
+
+
+def test_waist_hold_and_floor():
+    """The waist attachment: hold 1 pins the ring's height, hold 2 is a floor (a band may ride
+    up over a narrower waist, never slide down), hold 0 leaves it free."""
+    pytest.importorskip("warp")
+    import warp as wp
+
+    from gcdts.drape import newton_solver as ns
+    ns._warp()
+    # a body far from the ring: nothing is "on the body", and the inward pull is off (step 0)
+    bv = np.array([[10, 0, 10], [11, 0, 10], [10, 1, 10], [10, 0, 11]], float)
+    bf = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3]], np.int32)
+    mesh = wp.Mesh(points=wp.array(bv, dtype=wp.vec3), indices=wp.array(bf.ravel(), dtype=int))
+
+    def run(hold):
+        q = wp.array(np.array([[0.1, 0.5, 0.0], [0.1, 1.5, 0.0]]), dtype=wp.vec3)
+        v = wp.array(np.array([[0.0, -1.0, 0.0], [0.0, -1.0, 0.0]]), dtype=wp.vec3)
+        wp.launch(ns._attach_kernel, 2, [mesh.id, wp.array([0, 1], dtype=int),
+                                         wp.array([1.0, 1.0], dtype=float), wp.vec2(0.0, 0.0),
+                                         0.0, 0.008, hold, q, v])
+        return q.numpy()[:, 1], v.numpy()[:, 1]
+
+    y, vy = run(1)
+    np.testing.assert_allclose(y, [1.0, 1.0])
+    np.testing.assert_allclose(vy, [0.0, 0.0])
+    y, vy = run(2)
+    np.testing.assert_allclose(y, [1.0, 1.5])          # below: lifted to the floor; above: stays
+    np.testing.assert_allclose(vy, [0.0, -1.0])        # no downward speed at the floor
+    y, vy = run(0)
+    np.testing.assert_allclose(y, [0.5, 1.5])
