@@ -140,22 +140,28 @@ def test_pants_use_the_legs_apart_body(gcd_spec_files, garmentcode_assets):
 
 
 @pytest.mark.slow
-def test_fidelity_to_gcd_sims(gcd_sample_dirs):
-    """Drape GCD's own box meshes on their bodies; compare with GCD's sims (docs/benchmarks.md
-    has the table). Bounds sit just above the Chamfer measured (0.56, 1.24, 2.08 cm on the
-    pants; 5.0 and 4.6 cm on the two dresses whose folders hold another pose of their body), so
-    a regression fails."""
-    bound = {"rand_2CU0AIB2VI": 1.0, "rand_0YN1FIW5GU": 2.0, "rand_3MX8P0MTR6": 3.0,
-             "rand_0AAY3NQH8J": 6.0, "rand_ZQFHURJ27G": 6.0}
+@pytest.mark.parametrize("recipe", ["staged", "snap"])
+def test_fidelity_to_gcd_sims(gcd_sample_dirs, recipe):
+    """Drape GCD's own box meshes on their bodies with each recipe; compare with GCD's sims
+    (docs/benchmarks.md has the table). Bounds sit just above the Chamfer measured, so a
+    regression fails. Staged sewing is closer on the three pants (0.43-1.22 cm) and far off on
+    the gored dress rand_0AAY3NQH8J, whose flared skirt stays standing (14.9 cm; snap: 5.0);
+    both dresses' folders hold another pose of their body."""
+    bound = {"staged": {"rand_2CU0AIB2VI": 0.7, "rand_0YN1FIW5GU": 1.0, "rand_3MX8P0MTR6": 1.6,
+                        "rand_0AAY3NQH8J": 16.0, "rand_ZQFHURJ27G": 5.0},
+             "snap": {"rand_2CU0AIB2VI": 1.0, "rand_0YN1FIW5GU": 2.0, "rand_3MX8P0MTR6": 3.0,
+                      "rand_0AAY3NQH8J": 6.0, "rand_ZQFHURJ27G": 6.0}}[recipe]
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import fidelity
-    from gcdts.drape.pipeline import drape_box_mesh
+    from gcdts.drape.newton_solver import NewtonConfig
+    from gcdts.drape.pipeline import RECIPES, drape_box_mesh
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_body
     for d in gcd_sample_dirs:
         s = read_sample(d)
         body = read_body(next(d.glob("*.obj")))
         r = drape_box_mesh(box_mesh_from_sample(s), body.vertices, body.faces,
+                           config=NewtonConfig(**RECIPES[recipe]),
                            waist_level_cm=s.measurements["_waist_level"] + body.y_shift_cm)
         f = fidelity(r.vertices, s.sim_vertices)
         assert f["chamfer_cm"] < bound[d.name], (d.name, f)

@@ -103,3 +103,40 @@ def test_waist_hold_and_floor():
     np.testing.assert_allclose(vy, [0.0, -1.0])        # no downward speed at the floor
     y, vy = run(0)
     np.testing.assert_allclose(y, [0.5, 1.5])
+
+
+def test_recipes_fall_back_only_when_a_gate_is_missed(monkeypatch):
+    """drape_with_recipes: the default recipe first; the snap-sewing recipe only after a missed
+    gate; the first drape that passes is kept, else the first one; every attempt is recorded."""
+    from gcdts.drape import pipeline
+    from gcdts.drape.metrics import DrapeQuality
+
+    def fake(outcomes):
+        calls = []
+
+        def drape(box, bv, bf, *, config, sdf, waist_level_cm):
+            calls.append(config)
+            ok = outcomes[len(calls) - 1]
+            q = DrapeQuality(0.0, 0.0, 1.0, 1.0, 1.0, 0.4, 1.0, 0.0, 0.0, True,
+                             [] if ok else [f"gate missed by attempt {len(calls)}"])
+            return pipeline.DrapeResult(np.full((1, 3), float(len(calls))), q,
+                                        {"simulate": 1.0, "measure": 0.5}, {"frames": 70})
+        return drape, calls
+
+    for outcomes, fallback, n_calls, kept, recipe in [
+            ((True, True), True, 1, 1.0, "staged"),
+            ((False, True), True, 2, 2.0, "snap"),
+            ((False, False), True, 2, 1.0, "staged"),
+            ((False, True), False, 1, 1.0, "staged")]:
+        drape, calls = fake(outcomes)
+        monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
+        r = pipeline.drape_with_recipes(None, None, None, overrides={"friction": 0.05,
+                                                                    "sew_frames": 7},
+                                        fallback=fallback, sdf=object())
+        assert len(calls) == n_calls and r.vertices[0, 0] == kept
+        assert r.solver["recipe"] == recipe
+        assert [a["recipe"] for a in r.solver["attempts"]] == ["staged", "snap"][:n_calls]
+        assert r.seconds["simulate"] == n_calls * 1.0
+        # user overrides reach every recipe; a recipe's own fields win
+        assert all(c.friction == 0.05 for c in calls)
+        assert calls[0].sew_frames == 7 and (n_calls == 1 or calls[1].sew_frames == 0)

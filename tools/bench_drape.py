@@ -61,11 +61,15 @@ def run_blender(box, body):
 def fidelity(args):
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import BodySDF, fidelity as fid, measure
-    from gcdts.drape.pipeline import drape_box_mesh
+    from gcdts.drape.newton_solver import NewtonConfig
+    from gcdts.drape.pipeline import RECIPES, drape_box_mesh
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_body
 
-    solvers = ["newton", "blender"] if args.solver == "both" else [args.solver]
+    # newton: both drape recipes (gcdts.drape.pipeline.RECIPES); the pipeline keeps the first
+    # that passes every gate
+    newton = ["newton staged", "newton snap"]
+    solvers = {"newton": newton, "blender": ["blender"], "both": newton + ["blender"]}[args.solver]
     print(f"# fidelity to GCD's sims ({_load()})\n")
     print("| sample | vertices | solver | Chamfer cm | median vertex cm | p90 vertex cm | "
           "seconds | seam gap cm | inside % | stretch ok % | median to body cm | gates |")
@@ -84,9 +88,10 @@ def fidelity(args):
               f"{'pass' if g.ok else 'FAIL'} |", flush=True)
         for solver in solvers:
             t0 = time.perf_counter()
-            if solver == "newton":
+            if solver.startswith("newton"):
                 waist = s.measurements.get("_waist_level")
-                r = drape_box_mesh(box, body.vertices, body.faces, sdf=sdf,
+                cfg = NewtonConfig(**RECIPES[solver.split()[1]])
+                r = drape_box_mesh(box, body.vertices, body.faces, sdf=sdf, config=cfg,
                                    waist_level_cm=None if waist is None else waist + body.y_shift_cm)
                 verts, q = r.vertices, r.quality
             else:
@@ -136,6 +141,9 @@ def manifest(args):
             if part.startswith("p5") or part.startswith("p95"):
                 continue
             reasons[re.sub(r"[\d.]+", "#", _short(part))] += 1
+    kept = collections.Counter(r.get("solver", {}).get("recipe", "staged") for r in done)
+    if kept:
+        print("kept drapes by recipe: " + ", ".join(f"{k} {v}" for k, v in sorted(kept.items())) + "\n")
     print("| failure reason (a sample may have several) | samples |\n|---|---|")
     for k, v in reasons.most_common():
         print(f"| {k} | {v} |")

@@ -129,8 +129,11 @@ def parse_solver_set(items) -> dict:
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "
                    "(never under samples/).")
+@click.option("--fallback/--no-fallback", default=True, show_default=True,
+              help="When a drape misses a gate, drape it again with the snap-sewing recipe "
+                   "(seams closed at once) and keep that one if it passes every gate.")
 def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, workers, timeout_s,
-              max_frames, skip_failed, solver_set, keep_failed):
+              max_frames, skip_failed, solver_set, keep_failed, fallback):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
     Newton's Style3D cloth solver on the CPU and write GCD-format sample folders.
 
@@ -152,7 +155,7 @@ def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, wor
         solver["max_frames"] = max_frames
     base = {"out": str(out), "body": body, "body_dirs": list(body_dirs), "spacing": spacing,
             "use_sample_boxmesh": not rebuild_boxmesh, "solver": solver,
-            "keep_failed": keep_failed}
+            "keep_failed": keep_failed, "fallback": fallback}
     payloads = [(j.id, {**j.to_payload(), **base}) for j in jobs]
     done, failed, skipped = run_jobs(payloads, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="drape", skip_failed=skip_failed,

@@ -28,8 +28,11 @@ import click
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
 @click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
               help="Override a NewtonConfig field (e.g. sew_frames=40); repeatable.")
+@click.option("--fallback/--no-fallback", default=True, show_default=True,
+              help="When a drape misses a gate, drape it again with the snap-sewing recipe "
+                   "(seams closed at once) and keep that one if it passes every gate.")
 def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
-              keep_failed, solver_set):
+              keep_failed, solver_set, fallback):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
     garment program sized from its measurements, draped with Newton's Style3D on the CPU and
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
@@ -42,7 +45,7 @@ def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_fram
     if max_frames:
         solver["max_frames"] = max_frames
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
-            "solver": solver, "keep_failed": keep_failed}
+            "solver": solver, "keep_failed": keep_failed, "fallback": fallback}
     jobs = [(sid, {**base, "id": sid}) for sid in sample_ids(n, seed, start)]
     done, failed, skipped = run_jobs(jobs, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="synth", skip_failed=skip_failed,

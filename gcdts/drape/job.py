@@ -116,12 +116,12 @@ def resolve_body(job: DrapeJob, pattern, body_arg: str, body_dirs: list[str]) ->
 
 def drape_task(payload: dict) -> dict:
     """Worker entry: ``payload`` = job fields + ``out``, ``body``, ``body_dirs``, ``spacing``,
-    ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides). Returns the manifest record."""
+    ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides), ``fallback`` (try the
+    snap-sewing recipe when the default misses a gate). Returns the manifest record."""
     from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
     from gcdts.drape.boxmesh import box_mesh_from_sample, build_box_mesh
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.newton_solver import NewtonConfig
-    from gcdts.drape.pipeline import DrapeError, drape_box_mesh
+    from gcdts.drape.pipeline import DrapeError, drape_with_recipes
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_body, read_measurements
@@ -144,15 +144,15 @@ def drape_task(payload: dict) -> dict:
     body_path, body_id, body_note = resolve_body(job, pattern, payload.get("body", "auto"),
                                                  payload.get("body_dirs", []))
     body = read_body(body_path)
-    cfg = NewtonConfig(**payload.get("solver", {}))
     # The spec's measurements describe its own body (auto); a body given by --body may not
     # match them, so its waist is estimated from the mesh instead.
     meas = read_measurements(job.measurements) if job.measurements else {}
     waist = None
     if payload.get("body", "auto") == "auto" and "_waist_level" in meas:
         waist = float(meas["_waist_level"]) + body.y_shift_cm
-    result = drape_box_mesh(box, body.vertices, body.faces, config=cfg,
-                            sdf=BodySDF(body.vertices, body.faces), waist_level_cm=waist)
+    result = drape_with_recipes(box, body.vertices, body.faces, overrides=payload.get("solver", {}),
+                                fallback=payload.get("fallback", True),
+                                sdf=BodySDF(body.vertices, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
     record = {"id": job.id, "stage": "drape", "source": job.spec, "body": str(body_path),
               "body_note": body_note, "boxmesh": box_source,

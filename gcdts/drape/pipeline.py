@@ -107,3 +107,47 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
                         "final_speed": res.final_speed, "config": cfg.to_dict(),
                         "n_vertices": int(len(welded)), "n_faces": int(len(box.faces)),
                         "waist_level_cm": waist})
+
+
+# The second recipe, tried when the default (staged sewing) misses a gate: the seams close at
+# once, the body grows back over frames 10-60, the waist is held at its height. It keeps fewer
+# edges near rest length, but its abrupt closing crumples wide flared panels that staged sewing
+# leaves standing off the body (docs/draping.md: on the 100 GCD designs 52% pass the default,
+# and the two recipes together pass more; figures in docs/benchmarks.md).
+SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
+               "attach_floor_from": 10_000}
+RECIPES = {"staged": {}, "snap": SNAP_SEWING}
+
+
+def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, *,
+                       overrides: dict | None = None, fallback: bool = True,
+                       sdf: BodySDF | None = None,
+                       waist_level_cm: float | None = None) -> DrapeResult:
+    """Drape with the default recipe and, if that misses a gate and ``fallback`` is on, with the
+    snap-sewing recipe; returns the first result that passes every gate, else the first result.
+
+    ``overrides``: NewtonConfig fields applied to every recipe (a recipe's own fields win).
+    ``result.solver`` names the ``recipe`` kept and lists every ``attempts`` entry (recipe,
+    failures, seconds), so a kept drape says which recipe made it and what failed before it.
+    """
+    from gcdts.drape.newton_solver import NewtonConfig
+
+    sdf = sdf or BodySDF(body_vertices, body_faces)
+    names = ["staged", "snap"] if fallback else ["staged"]
+    attempts, results = [], []
+    for name in names:
+        cfg = NewtonConfig(**{**(overrides or {}), **RECIPES[name]})
+        r = drape_box_mesh(box, body_vertices, body_faces, config=cfg, sdf=sdf,
+                           waist_level_cm=waist_level_cm)
+        attempts.append({"recipe": name, "ok": r.ok, "failures": list(r.failures),
+                         "frames": r.solver["frames"], "seconds": r.seconds.get("simulate")})
+        results.append(r)
+        if r.ok:
+            break
+    i = len(results) - 1 if results[-1].ok else 0
+    kept = results[i]
+    kept.solver["recipe"] = attempts[i]["recipe"]
+    kept.solver["attempts"] = attempts
+    kept.seconds = {"simulate": round(sum(r.seconds.get("simulate", 0.0) for r in results), 3),
+                    "measure": round(sum(r.seconds.get("measure", 0.0) for r in results), 3)}
+    return kept
