@@ -49,7 +49,8 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until):
     5. qa: report.html + qa.json;  6. show: a picture of one sample.
 
     A garment whose drape misses a quality gate is a failed sample (reported, not kept); the
-    demo draws further garments of the same seed until N pass (at most 3N draws) and goes on. Rerunning resumes: finished stages and samples are skipped.
+    demo draws further garments of the same seed until N pass (at most 3N draws) and goes on.
+    Rerunning resumes: finished stages and samples are skipped.
     """
     from gcdts.describe import describe_path, format_summary
     from gcdts.validation import validate_paths

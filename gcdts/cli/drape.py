@@ -103,6 +103,30 @@ def parse_solver_set(items) -> dict:
     return out
 
 
+def solver_overrides(solver_set, max_frames) -> dict:
+    """The NewtonConfig overrides given by ``--solver-set`` and ``--max-frames``."""
+    solver = parse_solver_set(solver_set)
+    if max_frames:
+        solver["max_frames"] = max_frames
+    return solver
+
+
+def solver_options(command):
+    """``--max-frames``, ``--solver-set`` and ``--fallback``: the solver options ``gcdts drape``
+    and ``gcdts synth`` share."""
+    for option in reversed([
+            click.option("--max-frames", type=int, default=None,
+                         help="Solver frame cap (default 120)."),
+            click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
+                         help="Override a NewtonConfig field (e.g. friction=0.02); repeatable."),
+            click.option("--fallback/--no-fallback", default=True, show_default=True,
+                         help="When a drape misses a gate, drape it again with the snap-sewing "
+                              "recipe (seams closed at once) and keep that one if it passes "
+                              "every gate.")]):
+        command = option(command)
+    return command
+
+
 @click.command("drape")
 @click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True))
 @click.option("--body", default="auto", show_default=True,
@@ -122,16 +146,11 @@ def parse_solver_set(items) -> dict:
                    "process. Each drape uses one core.")
 @click.option("--timeout", "timeout_s", type=float, default=900, show_default=True,
               help="Per-garment time limit in seconds (worker pool only).")
-@click.option("--max-frames", type=int, default=None, help="Solver frame cap (default 120).")
 @click.option("--skip-failed", is_flag=True, help="Do not retry garments that failed before.")
-@click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
-              help="Override a NewtonConfig field (e.g. friction=0.02); repeatable.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "
                    "(never under samples/).")
-@click.option("--fallback/--no-fallback", default=True, show_default=True,
-              help="When a drape misses a gate, drape it again with the snap-sewing recipe "
-                   "(seams closed at once) and keep that one if it passes every gate.")
+@solver_options
 def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, workers, timeout_s,
               max_frames, skip_failed, solver_set, keep_failed, fallback):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
@@ -150,9 +169,7 @@ def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, wor
         raise click.ClickException(str(exc))
     if limit is not None:
         jobs = jobs[:limit]
-    solver = parse_solver_set(solver_set)
-    if max_frames:
-        solver["max_frames"] = max_frames
+    solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "body": body, "body_dirs": list(body_dirs), "spacing": spacing,
             "use_sample_boxmesh": not rebuild_boxmesh, "solver": solver,
             "keep_failed": keep_failed, "fallback": fallback}

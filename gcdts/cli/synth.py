@@ -6,6 +6,8 @@ import sys
 
 import click
 
+from gcdts.cli.drape import solver_options
+
 
 @click.command("synth")
 @click.option("--n", "n", type=int, required=True, help="Number of samples.")
@@ -22,15 +24,10 @@ import click
                    "process. Each drape uses one core.")
 @click.option("--timeout", "timeout_s", type=float, default=900, show_default=True,
               help="Per-sample time limit in seconds (worker pool only).")
-@click.option("--max-frames", type=int, default=None, help="Solver frame cap (default 120).")
 @click.option("--skip-failed", is_flag=True, help="Do not retry samples that failed before.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
-@click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
-              help="Override a NewtonConfig field (e.g. sew_frames=40); repeatable.")
-@click.option("--fallback/--no-fallback", default=True, show_default=True,
-              help="When a drape misses a gate, drape it again with the snap-sewing recipe "
-                   "(seams closed at once) and keep that one if it passes every gate.")
+@solver_options
 def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
               keep_failed, solver_set, fallback):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
@@ -38,12 +35,10 @@ def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_fram
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
     that misses a quality gate is recorded as failed in manifest.jsonl (nothing written).
     Reruns skip finished samples. Exits 1 if any sample failed."""
-    from gcdts.cli.drape import parse_solver_set, run_jobs
+    from gcdts.cli.drape import run_jobs, solver_overrides
     from gcdts.drape.synth_job import sample_ids
 
-    solver = parse_solver_set(solver_set)
-    if max_frames:
-        solver["max_frames"] = max_frames
+    solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
             "solver": solver, "keep_failed": keep_failed, "fallback": fallback}
     jobs = [(sid, {**base, "id": sid}) for sid in sample_ids(n, seed, start)]

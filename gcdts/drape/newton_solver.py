@@ -171,7 +171,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
              panel_faces: np.ndarray, body_vertices: np.ndarray, body_faces: np.ndarray,
              attach: np.ndarray, config: NewtonConfig | None = None,
              waist_height: float | None = None,
-             progress=None, history: list | None = None, on_frame=None) -> SimResult:
+             progress=None, history: list | None = None) -> SimResult:
     """Drape a sewn mesh on a body.
 
     ``positions`` [n, 3] m initial (welded) vertices; ``faces`` [F, 3] into them;
@@ -180,7 +180,6 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     ``body_faces`` [G, 3]; ``attach`` [A] welded ids held at the waist (may be empty);
     ``waist_height`` (m): the body's waist level the attached ring is moved to (its median
     height; the ring keeps its shape) while the body grows, as GCD's drapes end near it.
-    ``on_frame(frame, positions [n, 3] m)``: optional per-frame observer (diagnostics).
     """
     cfg = config or NewtonConfig()
     wp = _warp()
@@ -248,10 +247,10 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             solver = SolverStyle3D(model, config=SolverStyle3D.Config(
                 iterations=cfg.relax_iterations))
             solver.collision = None
-        if morph is not None and frame <= cfg.sew_frames + 1:
+        if morph is not None and frame <= cfg.sew_frames:
             model.tri_poses.assign(morph.inverse_rest(frame / cfg.sew_frames).astype(np.float32))
-            if frame == cfg.sew_frames + 1:
-                model.set_gravity((0.0, -9.81, 0.0))
+        elif morph is not None and frame == cfg.sew_frames + 1:
+            model.set_gravity((0.0, -9.81, 0.0))
         g = np.clip((frame - cfg.grow_start) / max(1, cfg.grow_end - cfg.grow_start), 0.0, 1.0)
         if len(attach) and g <= 1.0 and (cfg.attach_drop or waist_height is not None):
             shift = -cfg.attach_drop
@@ -285,8 +284,6 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         cur = state0.particle_q.numpy().copy()
         sp = np.linalg.norm(cur - prev, axis=1) * cfg.fps
         prev = cur
-        if on_frame is not None:
-            on_frame(frame, cur)
         if history is not None:
             history.append((float(np.median(sp)), float(np.percentile(sp, 95)),
                             float(np.percentile(sp, 99)), float(sp.max()), int(np.argmax(sp))))

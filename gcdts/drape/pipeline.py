@@ -70,7 +70,7 @@ def rest_coordinates(box: BoxMesh) -> np.ndarray:
 
 def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, *,
                    config=None, sdf: BodySDF | None = None,
-                   waist_level_cm: float | None = None, on_frame=None) -> DrapeResult:
+                   waist_level_cm: float | None = None) -> DrapeResult:
     """Drape ``box`` on the body (``body_vertices`` [B, 3] cm in the garment frame).
 
     ``waist_level_cm``: the body's waist height (GarmentCode's ``_waist_level``, in the garment
@@ -89,8 +89,7 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
         waist = waist_level_cm if waist_level_cm is not None else estimate_waist_level(body_vertices)
     try:
         res = simulate(welded, box.welded_faces, rest, box.faces, body_vertices / 100.0,
-                       body_faces, attach, cfg, waist_height=None if waist is None else waist / 100.0,
-                       on_frame=on_frame)
+                       body_faces, attach, cfg, waist_height=None if waist is None else waist / 100.0)
     except (ValueError, RuntimeError) as exc:
         raise DrapeError(f"cloth solver failed: {exc}", sample=box.pattern.name) from exc
     t1 = time.perf_counter()

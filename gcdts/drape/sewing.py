@@ -8,9 +8,9 @@ back panels met between the legs; docs/draping.md). Morphing the rest shape inst
 seams at a chosen pace, so the cloth wraps around the body from the outside.
 
 Per triangle the rest edge matrix ``D = [p1 - p0, p2 - p0]`` (2×2, panel frame) goes from the
-box-mesh triangle (flattened into its own plane and rotated onto the panel triangle) to the panel
-triangle: ``D(t) = (1 - t)·D_box + t·D_panel``. Triangles away from the seams have the same shape
-in both, so only the seam strips change. Pure numpy; units of the inputs.
+box-mesh triangle's shape (the panel shape stretched as the box mesh stretches it, see
+:class:`RestMorph`) to the panel triangle. Triangles away from the seams have the same shape in
+both, so only the seam strips change. Pure numpy; units of the inputs.
 """
 
 from __future__ import annotations

@@ -116,16 +116,21 @@ class Aggregator:
         # paired per-sample figures for scatter plots (bounded reservoir of tuples)
         self.pairs: list[tuple[float, float, float, float]] = []
 
+    def _keep_sample(self, items: list, cap: int, x) -> None:
+        """Reservoir sampling: ``items`` stays a uniform sample of at most ``cap`` of the
+        ``n_checked`` values seen so far."""
+        if len(items) < cap:
+            items.append(x)
+        else:
+            j = int(self._rng.integers(0, self.n_checked))
+            if j < cap:
+                items[j] = x
+
     def add(self, r: dict):
         self.n_checked += 1
         sid = r["id"]
         self.disk += r.get("disk_bytes", 0)
-        if len(self.random_ids) < 8:
-            self.random_ids.append(sid)
-        else:
-            j = int(self._rng.integers(0, self.n_checked))
-            if j < 8:
-                self.random_ids[j] = sid
+        self._keep_sample(self.random_ids, 8, sid)
         m = dict(r["metrics"])
         views = r.get("views", {})
         if views:
@@ -137,12 +142,7 @@ class Aggregator:
         t0 = r.get("topology") or {}
         pair = (float(t0.get("panels", math.nan)), float(t0.get("curves", math.nan)),
                 float(m.get("coverage_min", math.nan)), float(m.get("curve_boundary_px", math.nan)))
-        if len(self.pairs) < 5000:
-            self.pairs.append(pair)
-        else:
-            j = int(self._rng.integers(0, self.n_checked))
-            if j < 5000:
-                self.pairs[j] = pair
+        self._keep_sample(self.pairs, 5000, pair)
         for k, xs in r.get("values", {}).items():
             self.values[k].extend(xs)
         for check, (key, sign) in WORST.items():
