@@ -1,4 +1,4 @@
-"""Cloth draping with Newton's ``SolverStyle3D`` (PyPI ``newton``, Apache-2.0) on the CPU.
+"""Cloth draping with Newton's ``SolverStyle3D`` or ``SolverVBD`` (PyPI ``newton``, Apache-2.0) on the CPU.
 
 What Newton does: the cloth itself. The sewn box mesh (stitch vertices merged, GCD's
 representation) is the simulated surface and the flat 2D panels are its rest shape
@@ -21,7 +21,14 @@ What this adapter adds around it, each measured on real GCD garments (docs/drapi
   the body (released, the waist of the GCD pants sample slid 27 cm down: the hold stays on);
   from ``attach_floor_from`` the hold is a floor: the waist may ride up (a tall straight
   waistband sized to the waist, placed over the hips) but not slide down;
-- damping and an early stop once the garment has settled.
+- damping and an early stop once the garment has settled;
+- with ``solver="vbd"``, Newton's vertex block descent solver instead of Style3D, the panels set
+  as its triangle rest shapes (``tri_poses``/``tri_areas``) and a floor at the body's feet. Its
+  local solves let wide flared panels swing down and fold where Style3D's creep leaves them
+  standing off the body, but it converges slowly on a fine mesh (a 1 cm circle skirt stretched
+  to 53% of edges within ±10%), so the pipeline runs it on a coarse box mesh
+  (:func:`gcdts.drape.pipeline.drape_box_mesh`, ``coarse_spacing``) and settles the full mesh
+  with Style3D.
 
 Units inside: metres, seconds, y up (the garment frame / 100).
 """
@@ -89,6 +96,12 @@ class NewtonConfig:
     sew_frames: int = 30              # frames over which the rest shape morphs from the box mesh
                                       # to the panels (staged sewing, gcdts.drape.sewing); 0: off
     sew_gravity: float = 0.0          # gravity scale while sewing
+    solver: str = "style3d"           # "style3d" or "vbd" (Newton's vertex block descent)
+    vbd_iterations: int = 10          # VBD sweeps per substep
+    floor: bool = False               # keep the cloth above the body's lowest point (the floor)
+    coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
+                                      # settles the full mesh from it (gcdts.drape.pipeline)
+    settle_frames: int = 40           # frames of that full-mesh settle (Style3D)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -105,7 +118,7 @@ class SimResult:
 
 
 def _define_kernels(wp):
-    global _collide_kernel, _attach_kernel, _damp_kernel
+    global _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel
 
     @wp.kernel
     def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
@@ -164,7 +177,58 @@ def _define_kernels(wp):
         i = wp.tid()
         v[i] = v[i] * factor
 
-    _collide_kernel, _attach_kernel, _damp_kernel = collide, attach, damp
+    @wp.kernel
+    def floor(q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3), y0: float,
+              friction: float):
+        i = wp.tid()
+        x = q[i]
+        if x[1] < y0:
+            q[i] = wp.vec3(x[0], y0, x[2])
+            vel = v[i]
+            v[i] = wp.vec3(vel[0] * (1.0 - friction), wp.max(vel[1], 0.0),
+                           vel[2] * (1.0 - friction))
+
+    _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel = collide, attach, damp, floor
+
+
+def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_faces):
+    """The Newton model and solver of the sewn mesh, rest shape = the panels."""
+    from newton.solvers import SolverStyle3D, SolverVBD, style3d
+
+    builder = newton.ModelBuilder(up_axis=newton.Axis.Y)
+    k = cfg.stretch_ke
+    b = cfg.bend_ke
+    if cfg.solver == "vbd":
+        builder.add_cloth_mesh(
+            pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), scale=1.0,
+            vel=wp.vec3(0.0, 0.0, 0.0), vertices=[wp.vec3(*v) for v in np.asarray(positions)],
+            indices=np.asarray(faces).ravel().tolist(), density=cfg.density, tri_ke=k, tri_ka=k,
+            tri_kd=1.0e-5, edge_ke=1.0e-5 * b, edge_kd=0.0, particle_radius=cfg.thickness)
+        builder.color()
+        model = builder.finalize(device="cpu")
+        # rest shape = the flat panels: triangle shapes and areas from the 2D coordinates, and
+        # flat dihedral rest angles (the box mesh folds at its seams)
+        from gcdts.drape.sewing import RestMorph
+        uv = np.asarray(panel_uv, np.float64)
+        d = RestMorph(uv, np.asarray(panel_faces), uv, np.asarray(panel_faces)).d_panel
+        model.tri_areas.assign((0.5 * np.abs(np.linalg.det(d))).astype(np.float32))
+        model.tri_poses.assign(np.linalg.inv(d).astype(np.float32))
+        if getattr(model, "edge_rest_angle", None) is not None:
+            model.edge_rest_angle.zero_()
+        return model, SolverVBD(model, iterations=cfg.vbd_iterations)
+    SolverStyle3D.register_custom_attributes(builder)
+    style3d.add_cloth_mesh(
+        builder, pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
+        vertices=np.asarray(positions).tolist(), indices=np.asarray(faces).ravel().tolist(),
+        panel_verts=np.asarray(panel_uv).tolist(),
+        panel_indices=np.asarray(panel_faces).ravel().tolist(),
+        density=cfg.density, particle_radius=cfg.thickness,
+        tri_aniso_ke=wp.vec3(k, k, k * cfg.shear_ratio),
+        edge_aniso_ke=wp.vec3(2.0e-5 * b, 1.0e-5 * b, 5.0e-6 * b))
+    model = builder.finalize(device="cpu")
+    solver = SolverStyle3D(model, config=SolverStyle3D.Config(iterations=cfg.iterations))
+    solver.collision = None       # cloth self-collision off: 5-10x slower on CPU (docs)
+    return model, solver
 
 
 def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
@@ -184,28 +248,16 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     cfg = config or NewtonConfig()
     wp = _warp()
     import newton
-    from newton.solvers import SolverStyle3D, style3d
+    from newton.solvers import SolverStyle3D
 
     t_start = time.perf_counter()
     n = len(positions)
     body_vertices = np.asarray(body_vertices, np.float64)
     body_start = smooth_body(body_vertices, body_faces, cfg.smooth_iterations)
 
-    builder = newton.ModelBuilder(up_axis=newton.Axis.Y)
-    SolverStyle3D.register_custom_attributes(builder)
-    k = cfg.stretch_ke
-    b = cfg.bend_ke
-    style3d.add_cloth_mesh(
-        builder, pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
-        vertices=positions.tolist(), indices=np.asarray(faces).ravel().tolist(),
-        panel_verts=np.asarray(panel_uv).tolist(),
-        panel_indices=np.asarray(panel_faces).ravel().tolist(),
-        density=cfg.density, particle_radius=cfg.thickness,
-        tri_aniso_ke=wp.vec3(k, k, k * cfg.shear_ratio),
-        edge_aniso_ke=wp.vec3(2.0e-5 * b, 1.0e-5 * b, 5.0e-6 * b))
-    model = builder.finalize(device="cpu")
-    solver = SolverStyle3D(model, config=SolverStyle3D.Config(iterations=cfg.iterations))
-    solver.collision = None       # cloth self-collision off: 5-10x slower on CPU (docs)
+    if cfg.solver not in ("style3d", "vbd"):
+        raise ValueError(f"unknown cloth solver {cfg.solver!r} (style3d or vbd)")
+    model, solver = _build(cfg, wp, newton, positions, faces, panel_uv, panel_faces)
     state0, state1 = model.state(), model.state()
     control = model.control()
 
@@ -234,13 +286,14 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         axis = wp.vec2(float(cxz[0]), float(cxz[1]))
 
     dt = 1.0 / cfg.fps / cfg.substeps
+    floor_y = float(body_vertices[:, 1].min()) + cfg.thickness
     settled = False
     speed = float("inf")
     frame = 0
     prev = state0.particle_q.numpy().copy()
     relax_from = cfg.max_frames - cfg.relax_frames + 1 if cfg.relax_frames > 0 else None
     for frame in range(1, cfg.max_frames + 1):
-        if frame == relax_from:
+        if frame == relax_from and cfg.solver == "style3d":
             # Relax residual strain in place: stiffer stretch, more non-linear iterations.
             ke = model.style3d.tri_aniso_ke.numpy() * cfg.relax_stiffness
             model.style3d.tri_aniso_ke.assign(wp.array(ke, dtype=wp.vec3))
@@ -275,6 +328,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             fric = cfg.grow_friction if frame <= cfg.grow_end else cfg.friction
             wp.launch(_collide_kernel, n, [mesh.id, state0.particle_q, state0.particle_qd,
                                            cfg.thickness, fric, 0.1])
+            if cfg.floor:
+                wp.launch(_floor_kernel, n, [state0.particle_q, state0.particle_qd, floor_y, 0.5])
             if cfg.damping > 0:
                 wp.launch(_damp_kernel, n, [state0.particle_qd, 1.0 - cfg.damping])
         if progress is not None:

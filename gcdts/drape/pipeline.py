@@ -15,7 +15,7 @@ import numpy as np
 
 from gcdts.drape.boxmesh import BoxMesh
 from gcdts.drape.metrics import BodySDF, DrapeQuality, measure
-from gcdts.errors import GcdtsError
+from gcdts.errors import GcdtsError, PatternError
 from gcdts.pattern import pattern_edges
 from gcdts.pattern.curves import panel_areas
 
@@ -88,9 +88,14 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
     if len(attach):
         waist = waist_level_cm if waist_level_cm is not None else estimate_waist_level(body_vertices)
     try:
-        res = simulate(welded, box.welded_faces, rest, box.faces, body_vertices / 100.0,
-                       body_faces, attach, cfg, waist_height=None if waist is None else waist / 100.0)
-    except (ValueError, RuntimeError) as exc:
+        if cfg.coarse_spacing > 0:
+            res, coarse_info = _coarse_then_fine(box, body_vertices, body_faces, cfg, waist)
+        else:
+            res = simulate(welded, box.welded_faces, rest, box.faces, body_vertices / 100.0,
+                           body_faces, attach, cfg,
+                           waist_height=None if waist is None else waist / 100.0)
+            coarse_info = None
+    except (ValueError, RuntimeError, PatternError) as exc:
         raise DrapeError(f"cloth solver failed: {exc}", sample=box.pattern.name) from exc
     t1 = time.perf_counter()
     out = res.positions[box.orig_id] * 100.0
@@ -101,11 +106,47 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
         quality.failures.append(f"did not settle in {res.frames} frames (95th-percentile speed "
                                 f"{res.final_speed:.3f} m/s)")
     t2 = time.perf_counter()
+    solver = {"name": f"newton-{cfg.solver}", "frames": res.frames, "settled": res.settled,
+              "final_speed": res.final_speed, "config": cfg.to_dict(),
+              "n_vertices": int(len(welded)), "n_faces": int(len(box.faces)),
+              "waist_level_cm": waist}
+    if coarse_info is not None:
+        solver["name"] = f"newton-{cfg.solver} coarse + newton-style3d settle"
+        solver["coarse"] = coarse_info
     return DrapeResult(out, quality, {"simulate": round(t1 - t0, 3), "measure": round(t2 - t1, 3)},
-                       {"name": "newton-style3d", "frames": res.frames, "settled": res.settled,
-                        "final_speed": res.final_speed, "config": cfg.to_dict(),
-                        "n_vertices": int(len(welded)), "n_faces": int(len(box.faces)),
-                        "waist_level_cm": waist})
+                       solver)
+
+
+def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
+                      waist_cm: float | None):
+    """Drape a box mesh of the same pattern at ``cfg.coarse_spacing`` with ``cfg.solver``, carry
+    the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
+    there with Style3D for ``cfg.settle_frames`` (body at full size, no sewing, the waist held
+    from below where the coarse drape left it). Returns (the settle's SimResult with the coarse
+    frames added, a record of the coarse stage)."""
+    from dataclasses import replace
+
+    from gcdts.drape.boxmesh import build_box_mesh
+    from gcdts.drape.newton_solver import simulate
+    from gcdts.drape.transfer import transfer_positions
+
+    coarse = build_box_mesh(box.pattern, cfg.coarse_spacing)
+    bv = body_vertices / 100.0
+    cres = simulate(coarse.welded_vertices / 100.0, coarse.welded_faces,
+                    rest_coordinates(coarse) / 100.0, coarse.faces, bv, body_faces,
+                    coarse.labelled_vertices("lower_interface"), replace(cfg, coarse_spacing=0.0),
+                    waist_height=None if waist_cm is None else waist_cm / 100.0)
+    start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
+    settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
+                     smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=0,
+                     max_frames=cfg.settle_frames, min_frames=max(1, cfg.settle_frames // 2))
+    res = simulate(start, box.welded_faces, rest_coordinates(box) / 100.0, box.faces, bv,
+                   body_faces, box.labelled_vertices("lower_interface"), settle, waist_height=None)
+    info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
+            "frames": cres.frames, "settled": cres.settled, "final_speed": cres.final_speed,
+            "seconds": round(cres.seconds, 3)}
+    res.frames += cres.frames
+    return res, info
 
 
 # The second recipe, tried when the default (staged sewing) misses a gate: the seams close at
