@@ -106,8 +106,8 @@ def test_waist_hold_and_floor():
 
 
 def test_recipes_fall_back_only_when_a_gate_is_missed(monkeypatch):
-    """drape_with_recipes: the default recipe first; the snap-sewing recipe only after a missed
-    gate; the first drape that passes is kept, else the first one; every attempt is recorded."""
+    """drape_with_recipes: the recipes in order, the next only after a missed gate; the first
+    drape that passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
     from gcdts.drape.metrics import DrapeQuality
 
@@ -123,11 +123,14 @@ def test_recipes_fall_back_only_when_a_gate_is_missed(monkeypatch):
                                         {"simulate": 1.0, "measure": 0.5}, {"frames": 70})
         return drape, calls
 
+    order = list(pipeline.DEFAULT_RECIPES)
+    assert order == ["coarse-vbd", "staged", "snap"]
     for outcomes, fallback, n_calls, kept, recipe in [
-            ((True, True), True, 1, 1.0, "staged"),
-            ((False, True), True, 2, 2.0, "snap"),
-            ((False, False), True, 2, 1.0, "staged"),
-            ((False, True), False, 1, 1.0, "staged")]:
+            ((True, True, True), True, 1, 1.0, "coarse-vbd"),
+            ((False, True, True), True, 2, 2.0, "staged"),
+            ((False, False, True), True, 3, 3.0, "snap"),
+            ((False, False, False), True, 3, 1.0, "coarse-vbd"),
+            ((False, True, True), False, 1, 1.0, "coarse-vbd")]:
         drape, calls = fake(outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
         r = pipeline.drape_with_recipes(None, None, None, overrides={"friction": 0.05,
@@ -135,8 +138,19 @@ def test_recipes_fall_back_only_when_a_gate_is_missed(monkeypatch):
                                         fallback=fallback, sdf=object())
         assert len(calls) == n_calls and r.vertices[0, 0] == kept
         assert r.solver["recipe"] == recipe
-        assert [a["recipe"] for a in r.solver["attempts"]] == ["staged", "snap"][:n_calls]
+        assert [a["recipe"] for a in r.solver["attempts"]] == order[:n_calls]
         assert r.seconds["simulate"] == n_calls * 1.0
         # user overrides reach every recipe; a recipe's own fields win
         assert all(c.friction == 0.05 for c in calls)
-        assert calls[0].sew_frames == 7 and (n_calls == 1 or calls[1].sew_frames == 0)
+        assert calls[0].solver == "vbd" and calls[0].coarse_spacing == 3.0 and calls[0].floor
+        assert [c.solver for c in calls] == ["vbd", "style3d", "style3d"][:n_calls]
+        assert n_calls < 2 or calls[1].sew_frames == 7       # staged: the user's override
+        assert n_calls < 3 or calls[2].sew_frames == 0       # snap's own field wins
+
+    # a chosen order, as `--recipes snap,coarse-vbd` gives it
+    drape, calls = fake((False, True))
+    monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
+    r = pipeline.drape_with_recipes(None, None, None, recipes="snap,coarse-vbd", sdf=object())
+    assert [c.solver for c in calls] == ["style3d", "vbd"] and r.solver["recipe"] == "coarse-vbd"
+    with pytest.raises(ValueError, match="unknown drape recipe.*vbd2"):
+        pipeline.check_recipes("staged,vbd2")

@@ -1,6 +1,6 @@
 """Draping benchmark: fidelity to GCD's own sims, solver comparison, success rate and speed.
 
-    python tools/bench_drape.py fidelity [--solver newton|blender|both] [--samples DIR]
+    python tools/bench_drape.py fidelity [--solver newton|blender|both] [--recipes A,B] [--samples DIR]
     python tools/bench_drape.py manifest RUN_DIR      # a `gcdts drape` run: success, reasons, speed
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
@@ -62,20 +62,23 @@ def fidelity(args):
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import BodySDF, fidelity as fid, measure
     from gcdts.drape.newton_solver import NewtonConfig
-    from gcdts.drape.pipeline import RECIPES, drape_box_mesh
+    from gcdts.drape.pipeline import RECIPES, check_recipes, drape_box_mesh
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_body
 
-    # newton: both drape recipes (gcdts.drape.pipeline.RECIPES); the pipeline keeps the first
+    # newton: the drape recipes (gcdts.drape.pipeline.RECIPES); the pipeline keeps the first
     # that passes every gate
-    newton = ["newton staged", "newton snap"]
+    newton = [f"newton {name}" for name in check_recipes(args.recipes or list(RECIPES))]
     solvers = {"newton": newton, "blender": ["blender"], "both": newton + ["blender"]}[args.solver]
     print(f"# fidelity to GCD's sims ({_load()})\n")
     print("| sample | vertices | solver | Chamfer cm | median vertex cm | p90 vertex cm | "
           "seconds | seam gap cm | inside % | stretch ok % | median to body cm | gates |")
     print("|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
+    only = set(args.only.split(",")) if args.only else None
     for d in sorted(Path(args.samples).glob("rand_*")):
+        if only is not None and d.name not in only:
+            continue
         s = read_sample(d)
         body = read_body(next(d.glob("*.obj")))
         sdf = BodySDF(body.vertices, body.faces)
@@ -144,7 +147,17 @@ def manifest(args):
     kept = collections.Counter(r.get("solver", {}).get("recipe", "staged") for r in done)
     if kept:
         print("kept drapes by recipe: " + ", ".join(f"{k} {v}" for k, v in sorted(kept.items())) + "\n")
-    print("| failure reason (a sample may have several) | samples |\n|---|---|")
+    tried, passed = collections.Counter(), collections.Counter()
+    for r in recs:
+        atts = r.get("solver", {}).get("attempts") or \
+            r.get("error", {}).get("details", {}).get("solver", {}).get("attempts") or []
+        for a in atts:
+            tried[a["recipe"]] += 1
+            passed[a["recipe"]] += bool(a.get("ok"))
+    if tried:
+        print("attempts by recipe (in the order tried): " + ", ".join(
+            f"{k} passed {passed[k]} of {tried[k]}" for k in tried) + "\n")
+    print("| failure reason of the kept attempt (a sample may have several) | samples |\n|---|---|")
     for k, v in reasons.most_common():
         print(f"| {k} | {v} |")
     secs = [r["seconds"]["total"] for r in recs if "total" in r.get("seconds", {})]
@@ -176,6 +189,8 @@ def main():
     f = sub.add_parser("fidelity")
     f.add_argument("--solver", choices=["newton", "blender", "both"], default="newton")
     f.add_argument("--samples", default=str(SAMPLES))
+    f.add_argument("--recipes", default=None, help="comma-separated drape recipes (default: all)")
+    f.add_argument("--only", default=None, help="comma-separated sample ids (default: all)")
     m = sub.add_parser("manifest")
     m.add_argument("run")
     args = ap.parse_args()

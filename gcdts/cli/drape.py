@@ -99,7 +99,19 @@ def parse_solver_set(items) -> dict:
         if not sep or name not in types:
             raise click.BadParameter(f"{item!r}: expected NAME=VALUE with NAME one of "
                                      f"{', '.join(sorted(types))}", param_hint="--solver-set")
-        out[name] = int(value) if types[name] in (int, "int") else float(value)
+        kind = types[name]
+        try:
+            if kind in (bool, "bool"):
+                if value.lower() not in ("1", "0", "true", "false", "yes", "no"):
+                    raise ValueError(value)
+                out[name] = value.lower() in ("1", "true", "yes")
+            elif kind in (str, "str"):
+                out[name] = value
+            else:
+                out[name] = int(value) if kind in (int, "int") else float(value)
+        except ValueError:
+            raise click.BadParameter(f"{item!r}: {name} takes a {getattr(kind, '__name__', kind)}",
+                                     param_hint="--solver-set") from None
     return out
 
 
@@ -111,18 +123,31 @@ def solver_overrides(solver_set, max_frames) -> dict:
     return solver
 
 
+def recipe_list(ctx, param, value) -> list[str]:
+    """Click callback: ``--recipes a,b,c`` → validated names."""
+    from gcdts.drape.pipeline import DEFAULT_RECIPES, check_recipes
+    try:
+        return check_recipes(DEFAULT_RECIPES if value is None else value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+
+
 def solver_options(command):
-    """``--max-frames``, ``--solver-set`` and ``--fallback``: the solver options ``gcdts drape``
-    and ``gcdts synth`` share."""
+    """``--max-frames``, ``--solver-set``, ``--recipes`` and ``--fallback``: the solver options
+    ``gcdts drape`` and ``gcdts synth`` share."""
     for option in reversed([
             click.option("--max-frames", type=int, default=None,
                          help="Solver frame cap (default 120)."),
             click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
                          help="Override a NewtonConfig field (e.g. friction=0.02); repeatable."),
+            click.option("--recipes", default=None, callback=recipe_list, metavar="A,B,...",
+                         help="Drape recipes tried in order until one passes every gate "
+                              "(coarse-vbd: VBD on a 3 cm mesh, settled on the full mesh; "
+                              "staged: staged sewing, Style3D; snap: seams closed at once). "
+                              "Default: all three in that order."),
             click.option("--fallback/--no-fallback", default=True, show_default=True,
-                         help="When a drape misses a gate, drape it again with the snap-sewing "
-                              "recipe (seams closed at once) and keep that one if it passes "
-                              "every gate.")]):
+                         help="When a drape misses a gate, try the next recipe; with "
+                              "--no-fallback only the first recipe is tried.")]):
         command = option(command)
     return command
 
@@ -152,9 +177,9 @@ def solver_options(command):
                    "(never under samples/).")
 @solver_options
 def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, workers, timeout_s,
-              max_frames, skip_failed, solver_set, keep_failed, fallback):
+              max_frames, skip_failed, solver_set, recipes, keep_failed, fallback):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
-    Newton's Style3D cloth solver on the CPU and write GCD-format sample folders.
+    Newton's cloth solvers on the CPU and write GCD-format sample folders.
 
     Every drape is measured (seam gap, vertices inside the body, edge stretch, distance to the
     body); one that misses a gate is a failed sample with its reason in manifest.jsonl, and
@@ -172,7 +197,7 @@ def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, wor
     solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "body": body, "body_dirs": list(body_dirs), "spacing": spacing,
             "use_sample_boxmesh": not rebuild_boxmesh, "solver": solver,
-            "keep_failed": keep_failed, "fallback": fallback}
+            "keep_failed": keep_failed, "fallback": fallback, "recipes": recipes}
     payloads = [(j.id, {**j.to_payload(), **base}) for j in jobs]
     done, failed, skipped = run_jobs(payloads, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="drape", skip_failed=skip_failed,

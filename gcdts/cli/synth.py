@@ -29,9 +29,9 @@ from gcdts.cli.drape import solver_options
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
 @solver_options
 def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
-              keep_failed, solver_set, fallback):
+              keep_failed, solver_set, recipes, fallback):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
-    garment program sized from its measurements, draped with Newton's Style3D on the CPU and
+    garment program sized from its measurements, draped with Newton's cloth solvers on the CPU and
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
     that misses a quality gate is recorded as failed in manifest.jsonl (nothing written).
     Reruns skip finished samples. Exits 1 if any sample failed."""
@@ -40,7 +40,8 @@ def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_fram
 
     solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
-            "solver": solver, "keep_failed": keep_failed, "fallback": fallback}
+            "solver": solver, "keep_failed": keep_failed, "fallback": fallback,
+            "recipes": recipes}
     jobs = [(sid, {**base, "id": sid}) for sid in sample_ids(n, seed, start)]
     done, failed, skipped = run_jobs(jobs, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="synth", skip_failed=skip_failed,

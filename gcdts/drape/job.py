@@ -116,12 +116,12 @@ def resolve_body(job: DrapeJob, pattern, body_arg: str, body_dirs: list[str]) ->
 
 def drape_task(payload: dict) -> dict:
     """Worker entry: ``payload`` = job fields + ``out``, ``body``, ``body_dirs``, ``spacing``,
-    ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides), ``fallback`` (try the
-    snap-sewing recipe when the default misses a gate). Returns the manifest record."""
+    ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides), ``fallback`` (try the next of
+    ``recipes`` when a drape misses a gate). Returns the manifest record."""
     from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
     from gcdts.drape.boxmesh import box_mesh_from_sample, build_box_mesh
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DrapeError, drape_with_recipes
+    from gcdts.drape.pipeline import DEFAULT_RECIPES, DrapeError, drape_with_recipes
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_body, read_measurements
@@ -152,6 +152,7 @@ def drape_task(payload: dict) -> dict:
         waist = float(meas["_waist_level"]) + body.y_shift_cm
     result = drape_with_recipes(box, body.vertices, body.faces, overrides=payload.get("solver", {}),
                                 fallback=payload.get("fallback", True),
+                                recipes=payload.get("recipes", DEFAULT_RECIPES),
                                 sdf=BodySDF(body.vertices, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
     record = {"id": job.id, "stage": "drape", "source": job.spec, "body": str(body_path),

@@ -101,7 +101,8 @@ class NewtonConfig:
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
-    settle_frames: int = 40           # frames of that full-mesh settle (Style3D)
+    settle_frames: int = 70           # at most this many frames of that full-mesh settle
+                                      # (Style3D; at least 20, until settled)
 
     def to_dict(self) -> dict:
         return asdict(self)

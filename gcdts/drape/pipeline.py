@@ -122,7 +122,7 @@ def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.nd
     """Drape a box mesh of the same pattern at ``cfg.coarse_spacing`` with ``cfg.solver``, carry
     the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
     there with Style3D for ``cfg.settle_frames`` (body at full size, no sewing, the waist held
-    from below where the coarse drape left it). Returns (the settle's SimResult with the coarse
+    at the height the coarse drape left it: with a floor instead, dresses crept up the body). Returns (the settle's SimResult with the coarse
     frames added, a record of the coarse stage)."""
     from dataclasses import replace
 
@@ -138,8 +138,9 @@ def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.nd
                     waist_height=None if waist_cm is None else waist_cm / 100.0)
     start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
-                     smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=0,
-                     max_frames=cfg.settle_frames, min_frames=max(1, cfg.settle_frames // 2))
+                     smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
+                     max_frames=min(cfg.settle_frames, cfg.max_frames),
+                     min_frames=min(20, cfg.settle_frames, cfg.max_frames))
     res = simulate(start, box.welded_faces, rest_coordinates(box) / 100.0, box.faces, bv,
                    body_faces, box.labelled_vertices("lower_interface"), settle, waist_height=None)
     info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
@@ -149,22 +150,40 @@ def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.nd
     return res, info
 
 
-# The second recipe, tried when the default (staged sewing) misses a gate: the seams close at
-# once, the body grows back over frames 10-60, the waist is held at its height. It keeps fewer
-# edges near rest length, but its abrupt closing crumples wide flared panels that staged sewing
-# leaves standing off the body (docs/draping.md: on the 100 GCD designs 52% pass the default,
-# and the two recipes together pass more; figures in docs/benchmarks.md).
+# Recipes: NewtonConfig settings a drape is tried with, in order (DEFAULT_RECIPES), until one
+# passes every gate. staged (NewtonConfig's defaults): staged sewing with Style3D. snap: the seams close at once, the body grows
+# back over frames 10-60, the waist is held at its height; fewer edges near rest length, but its
+# abrupt closing crumples wide flared panels that staged sewing leaves standing off the body.
+# coarse-vbd: Newton's VBD solver on a 3 cm box mesh of the same pattern (staged sewing, a
+# floor), carried to the full mesh and settled there with Style3D: flared skirts swing down and
+# fold instead of standing off as cones; it is tried first: alone it passes the most GCD designs,
+# is the fastest and the closest to GCD's own sims. Figures for each: docs/benchmarks.md.
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
-RECIPES = {"staged": {}, "snap": SNAP_SEWING}
+COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True}
+RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD}
+DEFAULT_RECIPES = ("coarse-vbd", "staged", "snap")
+
+
+def check_recipes(names) -> list[str]:
+    """Validate recipe names (a list, or a comma-separated string) → list; ValueError naming the
+    unknown ones."""
+    if isinstance(names, str):
+        names = [n.strip() for n in names.split(",") if n.strip()]
+    names = list(names)
+    bad = [n for n in names if n not in RECIPES]
+    if bad or not names:
+        raise ValueError(f"unknown drape recipe(s) {', '.join(bad) or '(none given)'}; "
+                         f"known: {', '.join(RECIPES)}")
+    return names
 
 
 def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, *,
                        overrides: dict | None = None, fallback: bool = True,
-                       sdf: BodySDF | None = None,
+                       recipes=DEFAULT_RECIPES, sdf: BodySDF | None = None,
                        waist_level_cm: float | None = None) -> DrapeResult:
-    """Drape with the default recipe and, if that misses a gate and ``fallback`` is on, with the
-    snap-sewing recipe; returns the first result that passes every gate, else the first result.
+    """Drape with each of ``recipes`` in turn (only the first when ``fallback`` is off) until
+    one passes every gate; returns that result, else the first recipe's result.
 
     ``overrides``: NewtonConfig fields applied to every recipe (a recipe's own fields win).
     ``result.solver`` names the ``recipe`` kept and lists every ``attempts`` entry (recipe,
@@ -172,9 +191,11 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
     """
     from gcdts.drape.newton_solver import NewtonConfig
 
-    sdf = sdf or BodySDF(body_vertices, body_faces)
-    names = ["staged", "snap"] if fallback else ["staged"]
+    names = check_recipes(recipes)
+    if not fallback:
+        names = names[:1]
     attempts, results = [], []
+    sdf = sdf or BodySDF(body_vertices, body_faces)
     for name in names:
         cfg = NewtonConfig(**{**(overrides or {}), **RECIPES[name]})
         r = drape_box_mesh(box, body_vertices, body_faces, config=cfg, sdf=sdf,

@@ -23,14 +23,14 @@ def sample_ids(n: int, seed: int, start: int = 0) -> list[str]:
 
 def synth_task(payload: dict) -> dict:
     """Worker entry: ``payload`` = ``id``, ``seed``, ``out``, optional ``family``, ``spacing``,
-    ``solver`` (NewtonConfig overrides), ``fallback`` (try the snap-sewing recipe when the
-    default misses a gate), ``keep_failed``. Returns the manifest record; raises
+    ``solver`` (NewtonConfig overrides), ``fallback`` (try the next of ``recipes`` when a
+    drape misses a gate), ``keep_failed``. Returns the manifest record; raises
     (DrapeError with its quality) when the drape misses a gate."""
     from gcdts.bodies import sample_body, write_body
     from gcdts.dataset.store import atomic_write_json, derive_seed, open_dataset, sha256_file
     from gcdts.drape.boxmesh import build_box_mesh
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DrapeError, drape_with_recipes
+    from gcdts.drape.pipeline import DEFAULT_RECIPES, DrapeError, drape_with_recipes
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.synth import FAMILIES, sample_garment, write_design_params
     from gcdts.synth.families import FAMILY_WEIGHTS
@@ -61,6 +61,7 @@ def synth_task(payload: dict) -> dict:
     waist = float(np.median(box.welded_vertices[ring, 1])) + shift if len(ring) else None
     result = drape_with_recipes(box, bv, body.faces, overrides=payload.get("solver", {}),
                                 fallback=payload.get("fallback", True),
+                                recipes=payload.get("recipes", DEFAULT_RECIPES),
                                 sdf=BodySDF(bv, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
     record = {"id": sid, "stage": "synth", "family": family, "body": body.name,
