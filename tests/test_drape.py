@@ -60,6 +60,11 @@ def test_small_garment_drapes_within_the_gates(draped_skirt):
                                  f"{sid}_sim.ply", f"{sid}_sim_segmentation.txt",
                                  f"{sid}_body_measurements.yaml", "mean_all.obj",
                                  "body_meta.json"}
+    # the first recipe: VBD on a 3 cm mesh, carried to the full mesh and settled with Style3D
+    solver = rec["solver"]
+    assert solver["recipe"] == "coarse-vbd" and solver["attempts"][0]["ok"]
+    assert solver["coarse"]["spacing_cm"] == 3.0 and solver["coarse"]["frames"] > 0
+    assert 0 < solver["coarse"]["n_vertices"] < solver["n_vertices"] / 4
 
 
 def test_drape_output_reads_back_and_annotates(draped_skirt):
@@ -107,6 +112,24 @@ def test_missed_gates_are_failed_samples(tmp_path, mean_all):
     assert "did not settle" in rec["error"]["message"]
     assert rec["quality"]["ok"] is False and rec["quality"]["failures"]
     assert not (tmp_path / "samples").exists() or not any((tmp_path / "samples").iterdir())
+
+
+def test_solver_options_are_typed_and_checked(tmp_path):
+    """--solver-set values take the NewtonConfig field's type; unknown names, bad values and
+    unknown recipes are usage errors (exit 2) that name the problem."""
+    import click
+
+    from gcdts.cli import main
+    from gcdts.cli.drape import parse_solver_set
+    got = parse_solver_set(["solver=vbd", "floor=true", "sew_frames=12", "friction=0.02"])
+    assert got == {"solver": "vbd", "floor": True, "sew_frames": 12, "friction": 0.02}
+    assert parse_solver_set(["floor=0"]) == {"floor": False}
+    for bad in ["floor=maybe", "sew_frames=1.5", "nonsense=1", "friction"]:
+        with pytest.raises(click.BadParameter):
+            parse_solver_set([bad])
+    res = CliRunner().invoke(main, ["drape", str(SKIRT), "--body", str(SKIRT), "--out",
+                                    str(tmp_path), "--recipes", "staged,vbd2"])
+    assert res.exit_code == 2 and "unknown drape recipe(s) vbd2" in res.output
 
 
 def test_auto_body_needs_a_body_folder(tmp_path):

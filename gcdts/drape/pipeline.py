@@ -151,13 +151,17 @@ def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.nd
 
 
 # Recipes: NewtonConfig settings a drape is tried with, in order (DEFAULT_RECIPES), until one
-# passes every gate. staged (NewtonConfig's defaults): staged sewing with Style3D. snap: the seams close at once, the body grows
-# back over frames 10-60, the waist is held at its height; fewer edges near rest length, but its
-# abrupt closing crumples wide flared panels that staged sewing leaves standing off the body.
-# coarse-vbd: Newton's VBD solver on a 3 cm box mesh of the same pattern (staged sewing, a
-# floor), carried to the full mesh and settled there with Style3D: flared skirts swing down and
-# fold instead of standing off as cones; it is tried first: alone it passes the most GCD designs,
-# is the fastest and the closest to GCD's own sims. Figures for each: docs/benchmarks.md.
+# passes every gate.
+# - coarse-vbd: Newton's VBD solver on a 3 cm box mesh of the same pattern (staged sewing, a
+#   floor), carried to the full mesh and settled there with Style3D: flared skirts swing down
+#   and fold instead of standing off as cones. Tried first: alone it passes as many of 100 GCD
+#   designs as staged sewing (51 vs 52, partly different ones), in less time, and it is the
+#   closest to GCD's own sims.
+# - staged (NewtonConfig's defaults): staged sewing with Style3D on the full mesh.
+# - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
+#   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
+#   the other two leave standing off the body.
+# Figures for each: docs/benchmarks.md (Draping).
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True}
