@@ -105,52 +105,91 @@ def test_waist_hold_and_floor():
     np.testing.assert_allclose(y, [0.5, 1.5])
 
 
-def test_recipes_fall_back_only_when_a_gate_is_missed(monkeypatch):
-    """drape_with_recipes: the recipes in order, the next only after a missed gate; the first
-    drape that passes is kept, else the first one; every attempt is recorded."""
-    from gcdts.drape import pipeline
+STRETCH = "only 92.0% of edges within ±10% of rest length (need 95%; p5 0.96, p95 1.13)"
+RESTING = "median distance to the body 4.7 cm >= 3.0 cm (not resting on the body)"
+UNSETTLED = "did not settle in 110 frames (95th-percentile speed 0.171 m/s)"
+
+
+def _fake_drape(pipeline, outcomes):
+    """A drape_box_mesh stand-in: attempt k returns outcomes[k] (None: passes, a message: that
+    gate missed, an exception: raised)."""
     from gcdts.drape.metrics import DrapeQuality
+    calls = []
 
-    def fake(outcomes):
-        calls = []
+    def drape(box, bv, bf, *, config, sdf, waist_level_cm):
+        calls.append(config)
+        out = outcomes[len(calls) - 1]
+        if isinstance(out, Exception):
+            raise out
+        q = DrapeQuality(0.0, 0.0, 1.0, 1.0, 1.0, 0.4, 1.0, 0.0, 0.0, True,
+                         [] if out is None else [out])
+        return pipeline.DrapeResult(np.full((1, 3), float(len(calls))), q,
+                                    {"simulate": 1.0, "measure": 0.5}, {"frames": 70})
+    return drape, calls
 
-        def drape(box, bv, bf, *, config, sdf, waist_level_cm):
-            calls.append(config)
-            ok = outcomes[len(calls) - 1]
-            q = DrapeQuality(0.0, 0.0, 1.0, 1.0, 1.0, 0.4, 1.0, 0.0, 0.0, True,
-                             [] if ok else [f"gate missed by attempt {len(calls)}"])
-            return pipeline.DrapeResult(np.full((1, 3), float(len(calls))), q,
-                                        {"simulate": 1.0, "measure": 0.5}, {"frames": 70})
-        return drape, calls
+
+def test_failure_kinds_name_every_gate():
+    from gcdts.drape.metrics import failure_kinds
+    assert failure_kinds([STRETCH, RESTING, UNSETTLED]) == {"stretch", "resting", "settle"}
+    assert failure_kinds(["seam gap 0.61 cm >= 0.5 cm", "1.31% of vertices inside the body (limit 1%)",
+                          "garment fell or exploded (p99 distance to body 70 cm, ...)",
+                          "non-finite vertex positions (simulation blew up)",
+                          "something new"]) == {"seam", "inside", "fell", "blew up", "other"}
+
+
+def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
+    """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
+    missed (staged for stretch / settling, snap for resting); the first drape that passes is
+    kept, else the first one; every attempt is recorded."""
+    from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
     assert order == ["coarse-vbd", "staged", "snap"]
-    for outcomes, fallback, n_calls, kept, recipe in [
-            ((True, True, True), True, 1, 1.0, "coarse-vbd"),
-            ((False, True, True), True, 2, 2.0, "staged"),
-            ((False, False, True), True, 3, 3.0, "snap"),
-            ((False, False, False), True, 3, 1.0, "coarse-vbd"),
-            ((False, True, True), False, 1, 1.0, "coarse-vbd")]:
-        drape, calls = fake(outcomes)
+    for outcomes, fallback, tried, kept, recipe in [
+            ((None,), True, ["coarse-vbd"], 1.0, "coarse-vbd"),
+            ((STRETCH, None), True, ["coarse-vbd", "staged"], 2.0, "staged"),
+            ((STRETCH, STRETCH), True, ["coarse-vbd", "staged"], 1.0, "coarse-vbd"),
+            ((RESTING, None), True, ["coarse-vbd", "snap"], 2.0, "snap"),
+            ((UNSETTLED, RESTING, None), True, ["coarse-vbd", "staged", "snap"], 3.0, "snap"),
+            ((STRETCH,), False, ["coarse-vbd"], 1.0, "coarse-vbd")]:
+        drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
         r = pipeline.drape_with_recipes(None, None, None, overrides={"friction": 0.05,
                                                                     "sew_frames": 7},
                                         fallback=fallback, sdf=object())
-        assert len(calls) == n_calls and r.vertices[0, 0] == kept
+        assert [a["recipe"] for a in r.solver["attempts"]] == tried
+        assert len(calls) == len(tried) and r.vertices[0, 0] == kept
         assert r.solver["recipe"] == recipe
-        assert [a["recipe"] for a in r.solver["attempts"]] == order[:n_calls]
-        assert r.seconds["simulate"] == n_calls * 1.0
+        assert r.seconds["simulate"] == len(tried) * 1.0
         # user overrides reach every recipe; a recipe's own fields win
         assert all(c.friction == 0.05 for c in calls)
-        assert calls[0].solver == "vbd" and calls[0].coarse_spacing == 3.0 and calls[0].floor
-        assert [c.solver for c in calls] == ["vbd", "style3d", "style3d"][:n_calls]
-        assert n_calls < 2 or calls[1].sew_frames == 7       # staged: the user's override
-        assert n_calls < 3 or calls[2].sew_frames == 0       # snap's own field wins
+        by = dict(zip(tried, calls))
+        assert by["coarse-vbd"].solver == "vbd" and by["coarse-vbd"].coarse_spacing == 3.0
+        assert by["coarse-vbd"].floor and by["coarse-vbd"].sew_frames == 7
+        assert "staged" not in by or (by["staged"].solver == "style3d"
+                                      and by["staged"].sew_frames == 7)
+        assert "snap" not in by or by["snap"].sew_frames == 0
 
-    # a chosen order, as `--recipes snap,coarse-vbd` gives it
-    drape, calls = fake((False, True))
+    # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
+    drape, calls = _fake_drape(pipeline, (STRETCH, None))
     monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
     r = pipeline.drape_with_recipes(None, None, None, recipes="snap,coarse-vbd", sdf=object())
     assert [c.solver for c in calls] == ["style3d", "vbd"] and r.solver["recipe"] == "coarse-vbd"
     with pytest.raises(ValueError, match="unknown drape recipe.*vbd2"):
         pipeline.check_recipes("staged,vbd2")
+
+
+def test_a_recipe_that_raises_is_recorded_and_the_next_one_runs(monkeypatch):
+    from gcdts.drape import pipeline
+    err = pipeline.DrapeError("cloth solver failed: panel 'cuff' cannot be triangulated",
+                              sample="x")
+    drape, calls = _fake_drape(pipeline, (err, None))
+    monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
+    r = pipeline.drape_with_recipes(None, None, None, sdf=object())
+    assert r.solver["recipe"] == "staged" and r.vertices[0, 0] == 2.0
+    first = r.solver["attempts"][0]
+    assert first["recipe"] == "coarse-vbd" and first["error"] and "triangulated" in first["failures"][0]
+    drape, calls = _fake_drape(pipeline, (err, err))
+    monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
+    with pytest.raises(pipeline.DrapeError, match="triangulated"):
+        pipeline.drape_with_recipes(None, None, None, sdf=object())

@@ -185,6 +185,21 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
     return q
 
 
+# What each failure message says, by its opening words (the messages above, and the pipeline's
+# "did not settle"): the kinds drape recipes are chosen by (gcdts.drape.pipeline).
+FAILURE_KINDS = (("non-finite", "blew up"), ("seam gap", "seam"), ("% of vertices inside", "inside"),
+                 ("of edges within", "stretch"), ("median distance to the body", "resting"),
+                 ("garment fell or exploded", "fell"), ("did not settle", "settle"))
+
+
+def failure_kinds(failures) -> set[str]:
+    """The kinds (``FAILURE_KINDS``) of a drape's failure messages; ``other`` for the rest."""
+    out = set()
+    for msg in failures:
+        out.add(next((kind for key, kind in FAILURE_KINDS if key in msg), "other"))
+    return out
+
+
 def chamfer(a: np.ndarray, b: np.ndarray) -> float:
     """Symmetric Chamfer distance: mean of the two mean nearest-neighbour distances (units of
     the input) between point sets ``a`` [N, 3] and ``b`` [M, 3]."""

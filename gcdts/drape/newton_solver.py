@@ -209,9 +209,8 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
         model = builder.finalize(device="cpu")
         # rest shape = the flat panels: triangle shapes and areas from the 2D coordinates, and
         # flat dihedral rest angles (the box mesh folds at its seams)
-        from gcdts.drape.sewing import RestMorph
-        uv = np.asarray(panel_uv, np.float64)
-        d = RestMorph(uv, np.asarray(panel_faces), uv, np.asarray(panel_faces)).d_panel
+        from gcdts.drape.sewing import edge_matrices_2d
+        d = edge_matrices_2d(np.asarray(panel_uv, np.float64), np.asarray(panel_faces))
         model.tri_areas.assign((0.5 * np.abs(np.linalg.det(d))).astype(np.float32))
         model.tri_poses.assign(np.linalg.inv(d).astype(np.float32))
         if getattr(model, "edge_rest_angle", None) is not None:

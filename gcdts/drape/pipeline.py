@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcdts.drape.boxmesh import BoxMesh
-from gcdts.drape.metrics import BodySDF, DrapeQuality, measure
+from gcdts.drape.metrics import BodySDF, DrapeQuality, failure_kinds, measure
 from gcdts.errors import GcdtsError, PatternError
 from gcdts.pattern import pattern_edges
 from gcdts.pattern.curves import panel_areas
@@ -167,6 +167,16 @@ SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end"
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD}
 DEFAULT_RECIPES = ("coarse-vbd", "staged", "snap")
+# As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
+# fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
+# attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
+# drapes, none of 21 resting failures; snap rescued 5 of 21 resting failures and none of 18
+# stretch failures. Targeted, the chain passes the same designs with at most two attempts each.
+RECIPE_TARGETS = {
+    "coarse-vbd": {"blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other"},
+    "staged": {"blew up", "seam", "inside", "stretch", "settle", "other"},
+    "snap": {"resting", "fell"},
+}
 
 
 def check_recipes(names) -> list[str]:
@@ -186,8 +196,11 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
                        overrides: dict | None = None, fallback: bool = True,
                        recipes=DEFAULT_RECIPES, sdf: BodySDF | None = None,
                        waist_level_cm: float | None = None) -> DrapeResult:
-    """Drape with each of ``recipes`` in turn (only the first when ``fallback`` is off) until
-    one passes every gate; returns that result, else the first recipe's result.
+    """Drape with the first of ``recipes``, then (when ``fallback`` is on) with each further
+    recipe whose ``RECIPE_TARGETS`` include a kind of gate missed so far, until one passes every
+    gate; returns that result, else the first drape made. An attempt that raises
+    :class:`DrapeError` (solver error, a coarse mesh that cannot be triangulated) is recorded and
+    the next recipe runs; when every attempt raised, the first error is raised.
 
     ``overrides``: NewtonConfig fields applied to every recipe (a recipe's own fields win).
     ``result.solver`` names the ``recipe`` kept and lists every ``attempts`` entry (recipe,
@@ -198,21 +211,33 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
     names = check_recipes(recipes)
     if not fallback:
         names = names[:1]
-    attempts, results = [], []
+    attempts, results, errors = [], [], []
     sdf = sdf or BodySDF(body_vertices, body_faces)
-    for name in names:
+    missed: set[str] = set()
+    for k, name in enumerate(names):
+        if k > 0 and not (missed & RECIPE_TARGETS[name]):
+            continue
         cfg = NewtonConfig(**{**(overrides or {}), **RECIPES[name]})
-        r = drape_box_mesh(box, body_vertices, body_faces, config=cfg, sdf=sdf,
-                           waist_level_cm=waist_level_cm)
+        try:
+            r = drape_box_mesh(box, body_vertices, body_faces, config=cfg, sdf=sdf,
+                               waist_level_cm=waist_level_cm)
+        except DrapeError as exc:
+            # e.g. the 3 cm box mesh of coarse-vbd cannot be triangulated: the next recipe runs
+            errors.append(exc)
+            attempts.append({"recipe": name, "ok": False, "failures": [str(exc)], "error": True})
+            missed.add("other")
+            continue
         attempts.append({"recipe": name, "ok": r.ok, "failures": list(r.failures),
                          "frames": r.solver["frames"], "seconds": r.seconds.get("simulate")})
-        results.append(r)
+        results.append((len(attempts) - 1, r))
         if r.ok:
             break
-    i = len(results) - 1 if results[-1].ok else 0
-    kept = results[i]
+        missed |= failure_kinds(r.failures)
+    if not results:
+        raise errors[0]
+    i, kept = results[-1] if results[-1][1].ok else results[0]
     kept.solver["recipe"] = attempts[i]["recipe"]
     kept.solver["attempts"] = attempts
-    kept.seconds = {"simulate": round(sum(r.seconds.get("simulate", 0.0) for r in results), 3),
-                    "measure": round(sum(r.seconds.get("measure", 0.0) for r in results), 3)}
+    kept.seconds = {"simulate": round(sum(r.seconds.get("simulate", 0.0) for _, r in results), 3),
+                    "measure": round(sum(r.seconds.get("measure", 0.0) for _, r in results), 3)}
     return kept

@@ -18,7 +18,7 @@ from __future__ import annotations
 import numpy as np
 
 
-def _edge_matrices_2d(p: np.ndarray, faces: np.ndarray) -> np.ndarray:
+def edge_matrices_2d(p: np.ndarray, faces: np.ndarray) -> np.ndarray:
     """[F, 2, 2] columns = edges p1-p0, p2-p0 of 2D triangles."""
     a, b, c = p[faces[:, 0]], p[faces[:, 1]], p[faces[:, 2]]
     return np.stack([b - a, c - a], axis=-1)
@@ -57,7 +57,7 @@ class RestMorph:
 
     def __init__(self, start: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                  panel_faces: np.ndarray):
-        self.d_panel = _edge_matrices_2d(np.asarray(panel_uv, np.float64), np.asarray(panel_faces))
+        self.d_panel = edge_matrices_2d(np.asarray(panel_uv, np.float64), np.asarray(panel_faces))
         d_box = _flatten_3d(np.asarray(start, np.float64), np.asarray(faces))
         self.inv_panel = np.linalg.inv(self.d_panel)
         f = d_box @ self.inv_panel                       # [F, 2, 2] panel → flattened box
