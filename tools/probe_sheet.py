@@ -7,7 +7,8 @@ released horizontally at y = 1 m, with the drape adapter's cloth settings. Print
 its free edge every 10 frames (60 fps) for variants of the solver settings: hanging, the edge is
 at 0.60 m; in free fall it would get there in about 0.35 s (21 frames). Drapes of wide panels
 (circle skirts, tiers, hoods) inherit whatever this probe shows (docs/draping.md). The last row
-is Newton's VBD solver on the same sheet, for comparison (not used by the drape yet).
+is Newton's VBD solver on the same sheet, for comparison (the drape uses it on a 3 cm
+mesh in the coarse-vbd recipe).
 """
 
 from __future__ import annotations
