@@ -76,6 +76,29 @@ def test_qa_flags_exactly_the_sample_with_shifted_curves(fake_dataset, tmp_path)
     assert qa["worst"]["curve_agreement"][0]["id"] == victim
 
 
+def test_swapped_patch_labels_stay_an_error_not_touching_layers(fake_dataset, tmp_path):
+    """Patch points given to the wrong panel lie on another panel's cloth, not their own: the
+    touching-layers exclusion (points on their own cloth with another panel's cloth within the
+    depth tolerance) must not absorb them."""
+    from gcdts.annotate.store import read_annotation, write_annotation
+    ds = copy_dataset(fake_dataset, tmp_path / "ds")
+    victim = sorted(p.name for p in (ds / "samples").iterdir())[0]
+    arrays, meta = read_annotation(ds / "samples" / victim)
+    big = np.argsort([-len(p) for p in arrays["patch_points"]])[:2]
+    pts = arrays["patch_points"].copy()
+    pts[big[0]], pts[big[1]] = arrays["patch_points"][big[1]], arrays["patch_points"][big[0]]
+    arrays["patch_points"] = pts
+    write_annotation(ds / "samples" / victim, arrays, meta)
+    run_qa(ds, tmp_path / "qa", workers=1)
+    qa = json.loads((tmp_path / "qa" / "qa.json").read_text())
+    rec = {r["id"]: r for r in qa["samples"]}
+    assert any(f["check"] == "patch_agreement" and f["severity"] == "error"
+               for f in rec[victim]["flags"]), rec[victim]["flags"]
+    assert rec[victim]["metrics"]["layered_patch_fraction"] < 0.02
+    others = [r for k, r in rec.items() if k != victim]
+    assert all(r["metrics"]["layered_patch_fraction"] < 0.02 for r in others)
+
+
 def test_failures_duplicates_and_budget_are_reported(fake_dataset, tmp_path):
     ds = copy_dataset(fake_dataset, tmp_path / "ds")
     first = sorted(p.name for p in (ds / "samples").iterdir())[0]

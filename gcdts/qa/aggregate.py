@@ -26,6 +26,7 @@ WORST = {
     "edge_length": ("edge_length_rel", +1),
     "seam_ratio": ("seam_ratio_rel", +1),
     "seam_leak": ("seam_leak", +1),
+    "layered_cloth": ("layered_patch_fraction", +1),
     "exposure": ("clipped_max", +1),
     "garment_visible": ("coverage_min", -1),
 }

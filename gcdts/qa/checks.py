@@ -268,6 +268,36 @@ def seam_leak(rgb: np.ndarray, lab: np.ndarray, max_inside: int = 40000):
     return (acc / n_acc if n_acc else math.nan), (inn / n_in if n_in else math.nan), n_acc
 
 
+def _panel_proximity(mesh_path: Path):
+    """From a rendered sample's ``garment.ply`` (metres, per-vertex ``panel``): a function
+    ``(points [M, 3], panels [M], radius) → [M] bool``, true where panel ``panels[i]`` has a
+    vertex within ``radius`` of ``points[i]``; None when the mesh cannot be read."""
+    from scipy.spatial import cKDTree
+
+    from gcdts.io import read_ply
+    try:
+        mesh = read_ply(mesh_path)
+        panel = np.asarray(mesh.vertex_data["panel"]).astype(np.int64)
+    except (OSError, ValueError, KeyError):
+        return None
+    verts = np.asarray(mesh.vertices, np.float64)
+    trees: dict[int, cKDTree | None] = {}
+
+    def near(points, panels, radius):
+        hit = np.zeros(len(points), bool)
+        for p in np.unique(panels):
+            if p not in trees:
+                sel = verts[panel == p]
+                trees[p] = cKDTree(sel) if len(sel) else None
+            if trees[p] is None:
+                continue
+            m = panels == p
+            d, _ = trees[p].query(points[m])
+            hit[m] = d <= radius
+        return hit
+    return near
+
+
 def _view_checks(out, folder: Path, a: dict | None, th: Thresholds):
     cams_path = folder / "cameras.json"
     if not cams_path.is_file():
@@ -275,6 +305,8 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds):
     cams = json.loads(cams_path.read_text())["views"]
     m = out["metrics"]
     curve_d, patch_ok, patch_vis, leak = [], 0, 0, []
+    layered_n, seen_n = 0, 0
+    near_panel = _panel_proximity(folder / "garment.ply") if a is not None else None
     for vi, cam in enumerate(cams):
         name = cam["name"]
         v = {}
@@ -334,10 +366,25 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds):
             for du, dv in ((1, 0), (-1, 0), (0, 1), (0, -1)):
                 near |= boundary[np.clip(iv + dv, 0, H - 1), np.clip(iu + du, 0, W - 1)]
             seen = (np.abs(depth[iv, iu] - z[ok]) < th.patch_depth_tol_m) & ~near
-            agree = lab[iv[seen], iu[seen]] == pid[ok][seen] + 2
+            got = lab[iv[seen], iu[seen]] - 2
+            agree = got == pid[ok][seen]
+            # Touching layers: where another panel's cloth lies within the depth tolerance of a
+            # point that is on its own panel's cloth (a collar pressed on a bodice, folds of two
+            # panels), both pass the depth test and the pixel shows either: the label says
+            # nothing about the annotation there. Such points are counted apart and left out of
+            # the agreement; a point off its own panel's cloth (a wrong label) is not.
+            layered = np.zeros(len(agree), bool)
+            if near_panel is not None and (~agree).any():
+                bad = np.flatnonzero(~agree)
+                q = pts[ok][seen][bad]
+                tol = th.patch_depth_tol_m
+                layered[bad] = near_panel(q, got[bad], tol) & near_panel(q, pid[ok][seen][bad], tol)
+            seen_n += int(len(agree))
+            layered_n += int(layered.sum())
+            agree = agree[~layered]
             patch_ok += int(agree.sum())
-            patch_vis += int(seen.sum())
-            if seen.any():
+            patch_vis += int(len(agree))
+            if len(agree):
                 v["patch_agreement"] = float(agree.mean())
         out["views"][name] = v
     if curve_d:
@@ -352,6 +399,12 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds):
         if m["patch_agreement"] < th.patch_agreement:
             _flag(out, "patch_agreement", "error", f"only {m['patch_agreement'] * 100:.1f}% of visible patch "
                   f"points land on their panel's pixels (min {th.patch_agreement * 100:g}%)")
+    if seen_n:
+        m["layered_patch_fraction"] = layered_n / seen_n
+        if m["layered_patch_fraction"] > th.layered_fraction:
+            _flag(out, "layered_cloth", "warning", f"{m['layered_patch_fraction'] * 100:.1f}% of "
+                  f"visible patch points lie within {th.patch_depth_tol_m * 100:g} cm of another "
+                  "panel's cloth (touching or crossing layers; the index maps are ambiguous there)")
     if leak:
         m["seam_leak"] = float(np.median(leak))
         out["values"]["seam_leak"] = leak

@@ -19,6 +19,8 @@ class Thresholds:
     curve_boundary_px: float = 2.5          # mean px distance, visible curve points → label boundary
     patch_agreement: float = 0.95           # min share of visible patch points on their panel's pixels
     patch_depth_tol_m: float = 0.01         # a patch point is visible if within this of the depth map
+    layered_fraction: float = 0.02          # warning above: visible patch points within the depth
+                                            # tolerance of another panel's surface (touching layers)
     # annotation geometry (errors)
     loop_closure_rel: float = 1e-3          # max 2D gap between consecutive edges / panel size
     corner_gap_m: float = 0.005             # max 3D gap between curve ends meeting at a corner
