@@ -121,7 +121,7 @@ def drape_task(payload: dict) -> dict:
     from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
     from gcdts.drape.boxmesh import box_mesh_from_sample, build_box_mesh
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DEFAULT_RECIPES, DrapeError, drape_with_recipes
+    from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_body, read_measurements
@@ -150,9 +150,7 @@ def drape_task(payload: dict) -> dict:
     waist = None
     if payload.get("body", "auto") == "auto" and "_waist_level" in meas:
         waist = float(meas["_waist_level"]) + body.y_shift_cm
-    result = drape_with_recipes(box, body.vertices, body.faces, overrides=payload.get("solver", {}),
-                                fallback=payload.get("fallback", True),
-                                recipes=payload.get("recipes", DEFAULT_RECIPES),
+    result = drape_with_recipes(box, body.vertices, body.faces, **recipe_options(payload),
                                 sdf=BodySDF(body.vertices, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
     record = {"id": job.id, "stage": "drape", "source": job.spec, "body": str(body_path),

@@ -291,9 +291,11 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     speed = float("inf")
     frame = 0
     prev = state0.particle_q.numpy().copy()
-    relax_from = cfg.max_frames - cfg.relax_frames + 1 if cfg.relax_frames > 0 else None
+    # the final stiff relaxation is a Style3D setting (stiffness and iterations of that solver)
+    relax_from = (cfg.max_frames - cfg.relax_frames + 1
+                  if cfg.relax_frames > 0 and cfg.solver == "style3d" else None)
     for frame in range(1, cfg.max_frames + 1):
-        if frame == relax_from and cfg.solver == "style3d":
+        if frame == relax_from:
             # Relax residual strain in place: stiffer stretch, more non-linear iterations.
             ke = model.style3d.tri_aniso_ke.numpy() * cfg.relax_stiffness
             model.style3d.tri_aniso_ke.assign(wp.array(ke, dtype=wp.vec3))

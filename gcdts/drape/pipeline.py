@@ -89,7 +89,8 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
         waist = waist_level_cm if waist_level_cm is not None else estimate_waist_level(body_vertices)
     try:
         if cfg.coarse_spacing > 0:
-            res, coarse_info = _coarse_then_fine(box, body_vertices, body_faces, cfg, waist)
+            res, coarse_info = _coarse_then_fine(box, rest, attach, body_vertices, body_faces,
+                                                 cfg, waist)
         else:
             res = simulate(welded, box.welded_faces, rest, box.faces, body_vertices / 100.0,
                            body_faces, attach, cfg,
@@ -117,13 +118,15 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
                        solver)
 
 
-def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
+def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
+                      body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
                       waist_cm: float | None):
     """Drape a box mesh of the same pattern at ``cfg.coarse_spacing`` with ``cfg.solver``, carry
     the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
-    there with Style3D for ``cfg.settle_frames`` (body at full size, no sewing, the waist held
-    at the height the coarse drape left it: with a floor instead, dresses crept up the body). Returns (the settle's SimResult with the coarse
-    frames added, a record of the coarse stage)."""
+    (rest coordinates ``rest`` m, waist ring ``attach``) there with Style3D for
+    ``cfg.settle_frames`` (body at full size, no sewing, the waist held at the height the coarse
+    drape left it: with a floor instead, dresses crept up the body). Returns (the settle's
+    SimResult with the coarse frames added, a record of the coarse stage)."""
     from dataclasses import replace
 
     from gcdts.drape.boxmesh import build_box_mesh
@@ -141,8 +144,8 @@ def _coarse_then_fine(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.nd
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
                      max_frames=min(cfg.settle_frames, cfg.max_frames),
                      min_frames=min(20, cfg.settle_frames, cfg.max_frames))
-    res = simulate(start, box.welded_faces, rest_coordinates(box) / 100.0, box.faces, bv,
-                   body_faces, box.labelled_vertices("lower_interface"), settle, waist_height=None)
+    res = simulate(start, box.welded_faces, rest, box.faces, bv, body_faces, attach, settle,
+                   waist_height=None)
     info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
             "frames": cres.frames, "settled": cres.settled, "final_speed": cres.final_speed,
             "seconds": round(cres.seconds, 3)}
@@ -190,6 +193,13 @@ def check_recipes(names) -> list[str]:
         raise ValueError(f"unknown drape recipe(s) {', '.join(bad) or '(none given)'}; "
                          f"known: {', '.join(RECIPES)}")
     return names
+
+
+def recipe_options(payload: dict) -> dict:
+    """The ``drape_with_recipes`` options a worker payload carries (``solver`` overrides,
+    ``fallback``, ``recipes``), with their defaults."""
+    return {"overrides": payload.get("solver", {}), "fallback": payload.get("fallback", True),
+            "recipes": payload.get("recipes", DEFAULT_RECIPES)}
 
 
 def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, *,

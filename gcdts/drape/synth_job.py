@@ -30,7 +30,7 @@ def synth_task(payload: dict) -> dict:
     from gcdts.dataset.store import atomic_write_json, derive_seed, open_dataset, sha256_file
     from gcdts.drape.boxmesh import build_box_mesh
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DEFAULT_RECIPES, DrapeError, drape_with_recipes
+    from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.synth import FAMILIES, sample_garment, write_design_params
     from gcdts.synth.families import FAMILY_WEIGHTS
@@ -59,9 +59,7 @@ def synth_task(payload: dict) -> dict:
     # to the waist level pulled dress bodices 3-4 cm down: 9% vertical stretch.)
     ring = box.labelled_vertices("lower_interface")
     waist = float(np.median(box.welded_vertices[ring, 1])) + shift if len(ring) else None
-    result = drape_with_recipes(box, bv, body.faces, overrides=payload.get("solver", {}),
-                                fallback=payload.get("fallback", True),
-                                recipes=payload.get("recipes", DEFAULT_RECIPES),
+    result = drape_with_recipes(box, bv, body.faces, **recipe_options(payload),
                                 sdf=BodySDF(bv, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
     record = {"id": sid, "stage": "synth", "family": family, "body": body.name,

@@ -269,31 +269,38 @@ def seam_leak(rgb: np.ndarray, lab: np.ndarray, max_inside: int = 40000):
 
 
 def _panel_proximity(mesh_path: Path):
-    """From a rendered sample's ``garment.ply`` (metres, per-vertex ``panel``): a function
-    ``(points [M, 3], panels [M], radius) → [M] bool``, true where panel ``panels[i]`` has a
-    vertex within ``radius`` of ``points[i]``; None when the mesh cannot be read."""
+    """A function ``(points [M, 3], panels [M], radius) → [M] bool``, true where panel
+    ``panels[i]`` of a rendered sample's ``garment.ply`` (metres, per-vertex ``panel``) has a
+    vertex within ``radius`` of ``points[i]``. The mesh is read on the first call (most samples
+    never need it); an unreadable mesh gives all false."""
     from scipy.spatial import cKDTree
 
     from gcdts.io import read_ply
-    try:
-        mesh = read_ply(mesh_path)
-        panel = np.asarray(mesh.vertex_data["panel"]).astype(np.int64)
-    except (OSError, ValueError, KeyError):
-        return None
-    verts = np.asarray(mesh.vertices, np.float64)
-    trees: dict[int, cKDTree | None] = {}
+    trees: dict = {}
+
+    def tree(p: int):
+        if "mesh" not in trees:
+            try:
+                mesh = read_ply(mesh_path)
+                trees["mesh"] = (np.asarray(mesh.vertices, np.float64),
+                                 np.asarray(mesh.vertex_data["panel"]).astype(np.int64))
+            except (OSError, ValueError, KeyError):
+                trees["mesh"] = None
+        if trees["mesh"] is None:
+            return None
+        if p not in trees:
+            verts, panel = trees["mesh"]
+            sel = verts[panel == p]
+            trees[p] = cKDTree(sel) if len(sel) else None
+        return trees[p]
 
     def near(points, panels, radius):
         hit = np.zeros(len(points), bool)
         for p in np.unique(panels):
-            if p not in trees:
-                sel = verts[panel == p]
-                trees[p] = cKDTree(sel) if len(sel) else None
-            if trees[p] is None:
-                continue
-            m = panels == p
-            d, _ = trees[p].query(points[m])
-            hit[m] = d <= radius
+            t = tree(int(p))
+            if t is not None:
+                m = panels == p
+                hit[m] = t.query(points[m])[0] <= radius
         return hit
     return near
 
@@ -306,7 +313,7 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds):
     m = out["metrics"]
     curve_d, patch_ok, patch_vis, leak = [], 0, 0, []
     layered_n, seen_n = 0, 0
-    near_panel = _panel_proximity(folder / "garment.ply") if a is not None else None
+    near_panel = _panel_proximity(folder / "garment.ply")
     for vi, cam in enumerate(cams):
         name = cam["name"]
         v = {}
@@ -374,7 +381,7 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds):
             # nothing about the annotation there. Such points are counted apart and left out of
             # the agreement; a point off its own panel's cloth (a wrong label) is not.
             layered = np.zeros(len(agree), bool)
-            if near_panel is not None and (~agree).any():
+            if (~agree).any():
                 bad = np.flatnonzero(~agree)
                 q = pts[ok][seen][bad]
                 tol = th.patch_depth_tol_m
