@@ -21,6 +21,9 @@ What this adapter adds around it, each measured on real GCD garments (docs/drapi
   the body (released, the waist of the GCD pants sample slid 27 cm down: the hold stays on);
   from ``attach_floor_from`` the hold is a floor: the waist may ride up (a tall straight
   waistband sized to the waist, placed over the hips) but not slide down;
+- **strain limiting** (:mod:`gcdts.drape.strain`) once the seams are closed and the body has
+  its shape: edges are held within ±``strain_limit`` of their rest length, so strain the
+  contact left in one place (a sleeve stretched at the armhole) spreads to slack cloth beside it;
 - damping and an early stop once the garment has settled;
 - with ``solver="vbd"``, Newton's vertex block descent solver instead of Style3D, the panels set
   as its triangle rest shapes (``tri_poses``/``tri_areas``) and a floor at the body's feet. Its
@@ -103,6 +106,12 @@ class NewtonConfig:
                                       # settles the full mesh from it (gcdts.drape.pipeline)
     settle_frames: int = 70           # at most this many frames of that full-mesh settle
                                       # (Style3D; at least 20, until settled)
+    strain_limit: float = 0.05        # strain limiting (gcdts.drape.strain): after every frame
+                                      # from strain_from, panel edges are moved back within ±5%
+                                      # of their rest length, then the body collision runs; 0: off
+    strain_iterations: int = 40       # Jacobi passes per round
+    strain_rounds: int = 4            # rounds of (passes, body collision) per frame
+    strain_from: int = -1             # first frame limited; -1: the first after sewing and growth
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -285,6 +294,15 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         cxz = np.median(body_vertices[band][:, [0, 2]], axis=0) if band.any() else np.zeros(2)
         axis = wp.vec2(float(cxz[0]), float(cxz[1]))
 
+    limiter = None
+    if cfg.strain_limit > 0:
+        # not while the rest shapes morph (staged sewing) or the body grows: it would fight both
+        from gcdts.drape.strain import StrainLimiter
+        limiter = StrainLimiter(faces, panel_uv, panel_faces, cfg.strain_limit,
+                                pinned=attach if len(attach) else None)
+        strain_from = (cfg.strain_from if cfg.strain_from >= 0
+                       else max(cfg.sew_frames, cfg.grow_end) + 1)
+
     dt = 1.0 / cfg.fps / cfg.substeps
     floor_y = float(body_vertices[:, 1].min()) + cfg.thickness
     settled = False
@@ -334,6 +352,15 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                 wp.launch(_floor_kernel, n, [state0.particle_q, state0.particle_qd, floor_y, 0.5])
             if cfg.damping > 0:
                 wp.launch(_damp_kernel, n, [state0.particle_qd, 1.0 - cfg.damping])
+        if limiter is not None and frame >= strain_from:
+            for _ in range(cfg.strain_rounds):
+                x = limiter.project(state0.particle_q.numpy(), cfg.strain_iterations)
+                state0.particle_q.assign(x.astype(np.float32))
+                wp.launch(_collide_kernel, n, [mesh.id, state0.particle_q, state0.particle_qd,
+                                               cfg.thickness, cfg.friction, 0.1])
+                if cfg.floor:
+                    wp.launch(_floor_kernel, n, [state0.particle_q, state0.particle_qd, floor_y,
+                                                 0.5])
         if progress is not None:
             progress(frame)
         # Speed from the frame-to-frame displacement: the solver's velocities include the

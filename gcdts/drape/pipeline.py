@@ -137,7 +137,8 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     bv = body_vertices / 100.0
     cres = simulate(coarse.welded_vertices / 100.0, coarse.welded_faces,
                     rest_coordinates(coarse) / 100.0, coarse.faces, bv, body_faces,
-                    coarse.labelled_vertices("lower_interface"), replace(cfg, coarse_spacing=0.0),
+                    coarse.labelled_vertices("lower_interface"),
+                    replace(cfg, coarse_spacing=0.0, strain_limit=0.0),
                     waist_height=None if waist_cm is None else waist_cm / 100.0)
     start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
@@ -164,6 +165,9 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the other two leave standing off the body.
+# Every recipe ends with strain limiting (NewtonConfig.strain_limit, from the frame after its
+# sewing and growth; in coarse-vbd, in the full-mesh settle only): on the 18 of 100 GCD designs
+# that missed only the stretch gate it passes 13 (the rest are narrower than the body).
 # Figures for each: docs/benchmarks.md (Draping).
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
