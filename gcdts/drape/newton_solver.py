@@ -354,8 +354,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                 wp.launch(_damp_kernel, n, [state0.particle_qd, 1.0 - cfg.damping])
         if limiter is not None and frame >= strain_from:
             for _ in range(cfg.strain_rounds):
-                x = limiter.project(state0.particle_q.numpy(), cfg.strain_iterations)
-                state0.particle_q.assign(x.astype(np.float32))
+                limiter.project_warp(state0.particle_q, cfg.strain_iterations)
                 wp.launch(_collide_kernel, n, [mesh.id, state0.particle_q, state0.particle_qd,
                                                cfg.thickness, cfg.friction, 0.1])
                 if cfg.floor:

@@ -14,7 +14,8 @@ The constraints are the panels' own edges: one per edge of every panel triangle,
 length of its panel (a seam joining two panels gives two constraints on the same welded edge,
 one per side; gathered seams cannot satisfy both, and the passes meet in between).
 
-Pure numpy; units of the inputs.
+The passes run as warp kernels on the simulation's positions (numpy builds the constraints);
+units of the inputs.
 """
 
 from __future__ import annotations
@@ -51,6 +52,7 @@ class StrainLimiter:
         keep = (rest > 1e-12) & (self.edges[:, 0] != self.edges[:, 1])
         self.edges, rest = self.edges[keep], rest[keep]
         self.lo, self.hi = rest * (1.0 - limit), rest * (1.0 + limit)
+        self._wp = None
         n = int(faces.max()) + 1 if len(faces) else 0
         self.inv_mass = np.ones(n)
         if pinned is not None and len(pinned):
@@ -62,29 +64,72 @@ class StrainLimiter:
         return float(np.mean((ln < self.lo) | (ln > self.hi)))
 
     def project(self, x: np.ndarray, iterations: int, relax: float = 1.5) -> np.ndarray:
-        """Positions ``x`` [n, 3] after ``iterations`` Jacobi passes (averaged corrections, times
-        ``relax``); returns a new array."""
-        x = np.array(x, np.float64)
-        i, j = self.edges[:, 0], self.edges[:, 1]
-        wi, wj = self.inv_mass[i], self.inv_mass[j]
-        wsum = wi + wj
-        n = len(x)
+        """Positions ``x`` [n, 3] after ``iterations`` Jacobi passes; returns a new array."""
+        wp = _warp()
+        q = wp.array(np.asarray(x, np.float32), dtype=wp.vec3)
+        self.project_warp(q, iterations, relax)
+        return q.numpy().astype(np.float64)
+
+    def project_warp(self, q, iterations: int, relax: float = 1.5) -> None:
+        """Jacobi passes in place on a ``warp.array(dtype=vec3)`` of welded positions (the
+        simulation's state): each pass moves both ends of every edge outside its band along the
+        edge, by inverse mass, to the band's edge; a vertex moves by ``relax`` × the mean of its
+        corrections."""
+        wp = _warp()
+        if self._wp is None:
+            self._wp = (wp.array(self.edges[:, 0].astype(np.int32), dtype=int),
+                        wp.array(self.edges[:, 1].astype(np.int32), dtype=int),
+                        wp.array(self.lo.astype(np.float32), dtype=float),
+                        wp.array(self.hi.astype(np.float32), dtype=float),
+                        wp.array(self.inv_mass.astype(np.float32), dtype=float))
+        ei, ej, lo, hi, w = self._wp
+        n = q.shape[0]
+        dx = wp.zeros(n, dtype=wp.vec3)
+        cnt = wp.zeros(n, dtype=float)
         for _ in range(iterations):
-            d = x[j] - x[i]
-            ln = np.linalg.norm(d, axis=1)
-            target = np.clip(ln, self.lo, self.hi)
-            active = (target != ln) & (wsum > 0) & (ln > 1e-12)
-            if not active.any():
-                break
-            a = np.flatnonzero(active)
-            # move both ends along the edge so its length becomes the target, by inverse mass
-            c = ((ln[a] - target[a]) / (ln[a] * wsum[a]))[:, None] * d[a]
-            dx = np.zeros((n, 3))
-            cnt = np.zeros(n)
-            for k in range(3):
-                dx[:, k] += np.bincount(i[a], weights=c[:, k] * wi[a], minlength=n)
-                dx[:, k] -= np.bincount(j[a], weights=c[:, k] * wj[a], minlength=n)
-            cnt += np.bincount(i[a], weights=(wi[a] > 0).astype(float), minlength=n)
-            cnt += np.bincount(j[a], weights=(wj[a] > 0).astype(float), minlength=n)
-            x += relax * dx / np.maximum(cnt, 1.0)[:, None]
-        return x
+            wp.launch(_KERNELS["edges"], len(self.edges), [q, ei, ej, lo, hi, w, dx, cnt])
+            wp.launch(_KERNELS["apply"], n, [q, dx, cnt, float(relax)])
+
+
+_KERNELS: dict = {}
+
+
+def _warp():
+    """warp with this module's kernels (imported lazily, as in gcdts.drape.newton_solver)."""
+    import warp as wp
+    if not _KERNELS:
+        wp.config.quiet = True
+        wp.init()
+
+        @wp.kernel
+        def edges(q: wp.array(dtype=wp.vec3), ei: wp.array(dtype=int), ej: wp.array(dtype=int),
+                  lo: wp.array(dtype=float), hi: wp.array(dtype=float),
+                  w: wp.array(dtype=float), dx: wp.array(dtype=wp.vec3),
+                  cnt: wp.array(dtype=float)):
+            k = wp.tid()
+            i = ei[k]
+            j = ej[k]
+            d = q[j] - q[i]
+            ln = wp.length(d)
+            target = wp.clamp(ln, lo[k], hi[k])
+            wsum = w[i] + w[j]
+            if target != ln and wsum > 0.0 and ln > 1.0e-12:
+                c = d * ((ln - target) / (ln * wsum))
+                if w[i] > 0.0:
+                    wp.atomic_add(dx, i, c * w[i])
+                    wp.atomic_add(cnt, i, 1.0)
+                if w[j] > 0.0:
+                    wp.atomic_sub(dx, j, c * w[j])
+                    wp.atomic_add(cnt, j, 1.0)
+
+        @wp.kernel
+        def apply(q: wp.array(dtype=wp.vec3), dx: wp.array(dtype=wp.vec3),
+                  cnt: wp.array(dtype=float), relax: float):
+            i = wp.tid()
+            if cnt[i] > 0.0:
+                q[i] = q[i] + dx[i] * (relax / cnt[i])
+                dx[i] = wp.vec3(0.0, 0.0, 0.0)
+                cnt[i] = 0.0
+
+        _KERNELS.update(edges=edges, apply=apply)
+    return wp
