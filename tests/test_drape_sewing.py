@@ -139,18 +139,20 @@ def test_failure_kinds_name_every_gate():
 
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
     """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
-    missed (staged for stretch / settling, snap for resting); the first drape that passes is
-    kept, else the first one; every attempt is recorded."""
+    missed (staged for stretch / settling, soft-vbd and snap for resting); the first drape that
+    passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "staged", "snap"]
+    assert order == ["coarse-vbd", "staged", "soft-vbd", "snap"]
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, ["coarse-vbd"], 1.0, "coarse-vbd"),
             ((STRETCH, None), True, ["coarse-vbd", "staged"], 2.0, "staged"),
             ((STRETCH, STRETCH), True, ["coarse-vbd", "staged"], 1.0, "coarse-vbd"),
-            ((RESTING, None), True, ["coarse-vbd", "snap"], 2.0, "snap"),
-            ((UNSETTLED, RESTING, None), True, ["coarse-vbd", "staged", "snap"], 3.0, "snap"),
+            ((RESTING, None), True, ["coarse-vbd", "soft-vbd"], 2.0, "soft-vbd"),
+            ((RESTING, RESTING, None), True, ["coarse-vbd", "soft-vbd", "snap"], 3.0, "snap"),
+            ((UNSETTLED, RESTING, None), True, ["coarse-vbd", "staged", "soft-vbd"], 3.0,
+             "soft-vbd"),
             ((STRETCH,), False, ["coarse-vbd"], 1.0, "coarse-vbd")]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
@@ -169,6 +171,9 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         assert "staged" not in by or (by["staged"].solver == "style3d"
                                       and by["staged"].sew_frames == 7)
         assert "snap" not in by or by["snap"].sew_frames == 0
+        assert "soft-vbd" not in by or (by["soft-vbd"].solver == "vbd"
+                                        and by["soft-vbd"].coarse_spacing == 2.0
+                                        and by["soft-vbd"].bend_ke == 0.1)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))

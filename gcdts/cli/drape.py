@@ -143,8 +143,9 @@ def solver_options(command):
             click.option("--recipes", default=None, callback=recipe_list, metavar="A,B,...",
                          help="Drape recipes tried in order until one passes every gate "
                               "(coarse-vbd: VBD on a 3 cm mesh, settled on the full mesh; "
-                              "staged: staged sewing, Style3D; snap: seams closed at once). "
-                              "Default: all three in that order."),
+                              "staged: staged sewing, Style3D; soft-vbd: VBD on a 2 cm mesh, "
+                              "softer bending; snap: seams closed at once). Default: all four "
+                              "in that order."),
             click.option("--fallback/--no-fallback", default=True, show_default=True,
                          help="When a drape misses a gate, try the next recipe; with "
                               "--no-fallback only the first recipe is tried.")]):

@@ -162,6 +162,10 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   designs as staged sewing (51 vs 52, partly different ones), in less time, and it is the
 #   closest to GCD's own sims.
 # - staged (NewtonConfig's defaults): staged sewing with Style3D on the full mesh.
+# - soft-vbd: coarse-vbd on a 2 cm box mesh with a tenth of the bending stiffness (GCD's own
+#   simulator uses a "very soft fabric" bending setting): folds small enough for a flared
+#   skirt to hang closer to the legs; about twice coarse-vbd's time, so a fallback for
+#   resting failures only.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the other two leave standing off the body.
@@ -172,8 +176,9 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True}
-RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD}
-DEFAULT_RECIPES = ("coarse-vbd", "staged", "snap")
+SOFT_VBD = {**COARSE_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
+RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD, "soft-vbd": SOFT_VBD}
+DEFAULT_RECIPES = ("coarse-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
 # attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
@@ -182,6 +187,7 @@ DEFAULT_RECIPES = ("coarse-vbd", "staged", "snap")
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other"},
     "staged": {"blew up", "seam", "inside", "stretch", "settle", "other"},
+    "soft-vbd": {"resting", "fell"},
     "snap": {"resting", "fell"},
 }
 
