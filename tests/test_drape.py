@@ -198,8 +198,8 @@ def test_fidelity_to_gcd_sims(gcd_sample_dirs, recipe):
 @pytest.mark.slow
 def test_strain_limiting_spreads_contact_stretch(gcd_spec_files, garmentcode_assets):
     """A fitted top with sleeves (rand_GEDWLHM0VX) whose sleeves the contact leaves stretched:
-    coarse-vbd passes the stretch gate with strain limiting (measured 96.0%) and misses it
-    without (92.8%), every other gate met both ways."""
+    limited-vbd (coarse-vbd with strain limiting) passes the stretch gate (measured 96.0%),
+    coarse-vbd misses it (92.8%); every other gate met by both."""
     from gcdts.drape.boxmesh import build_box_mesh
     from gcdts.drape.newton_solver import NewtonConfig
     from gcdts.drape.pipeline import RECIPES, drape_box_mesh
@@ -209,13 +209,12 @@ def test_strain_limiting_spreads_contact_stretch(gcd_spec_files, garmentcode_ass
     body = read_body(garmentcode_assets / "bodies" / "mean_all.obj")
     box = build_box_mesh(load_pattern(spec), 1.0)
     got = {}
-    for limit in (0.05, 0.0):
-        cfg = NewtonConfig(**{**RECIPES["coarse-vbd"], "strain_limit": limit})
-        r = drape_box_mesh(box, body.vertices, body.faces, config=cfg)
-        got[limit] = r.quality
+    for recipe in ("limited-vbd", "coarse-vbd"):
+        r = drape_box_mesh(box, body.vertices, body.faces, config=NewtonConfig(**RECIPES[recipe]))
+        got[recipe] = r.quality
         assert all("edges within" in f for f in r.failures), r.failures
-    assert got[0.05].ok and got[0.05].stretch_ok_fraction >= 0.955
-    assert got[0.0].stretch_ok_fraction < 0.94
+    assert got["limited-vbd"].ok and got["limited-vbd"].stretch_ok_fraction >= 0.955
+    assert got["coarse-vbd"].stretch_ok_fraction < 0.94
 
 
 def test_find_jobs_ids_and_duplicates(tmp_path, gcd_sample_dirs):

@@ -139,21 +139,22 @@ def test_failure_kinds_name_every_gate():
 
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
     """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
-    missed (staged for stretch / settling, soft-vbd and snap for resting); the first drape that
-    passes is kept, else the first one; every attempt is recorded."""
+    missed (limited-vbd and staged for stretch / settling, soft-vbd and snap for resting); the
+    first drape that passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "staged", "soft-vbd", "snap"]
+    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
+    cv, lv, sv = "coarse-vbd", "limited-vbd", "soft-vbd"
     for outcomes, fallback, tried, kept, recipe in [
-            ((None,), True, ["coarse-vbd"], 1.0, "coarse-vbd"),
-            ((STRETCH, None), True, ["coarse-vbd", "staged"], 2.0, "staged"),
-            ((STRETCH, STRETCH), True, ["coarse-vbd", "staged"], 1.0, "coarse-vbd"),
-            ((RESTING, None), True, ["coarse-vbd", "soft-vbd"], 2.0, "soft-vbd"),
-            ((RESTING, RESTING, None), True, ["coarse-vbd", "soft-vbd", "snap"], 3.0, "snap"),
-            ((UNSETTLED, RESTING, None), True, ["coarse-vbd", "staged", "soft-vbd"], 3.0,
-             "soft-vbd"),
-            ((STRETCH,), False, ["coarse-vbd"], 1.0, "coarse-vbd")]:
+            ((None,), True, [cv], 1.0, cv),
+            ((STRETCH, None), True, [cv, lv], 2.0, lv),
+            ((STRETCH, STRETCH, None), True, [cv, lv, "staged"], 3.0, "staged"),
+            ((STRETCH, STRETCH, STRETCH), True, [cv, lv, "staged"], 1.0, cv),
+            ((RESTING, None), True, [cv, sv], 2.0, sv),
+            ((RESTING, RESTING, None), True, [cv, sv, "snap"], 3.0, "snap"),
+            ((UNSETTLED, RESTING, RESTING, None), True, [cv, lv, "staged", sv], 4.0, sv),
+            ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
         r = pipeline.drape_with_recipes(None, None, None, overrides={"friction": 0.05,
@@ -168,6 +169,9 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         by = dict(zip(tried, calls))
         assert by["coarse-vbd"].solver == "vbd" and by["coarse-vbd"].coarse_spacing == 3.0
         assert by["coarse-vbd"].floor and by["coarse-vbd"].sew_frames == 7
+        assert by["coarse-vbd"].strain_limit == 0.0
+        assert lv not in by or (by[lv].solver == "vbd" and by[lv].strain_limit == 0.05
+                                and by[lv].coarse_spacing == 3.0)
         assert "staged" not in by or (by["staged"].solver == "style3d"
                                       and by["staged"].sew_frames == 7)
         assert "snap" not in by or by["snap"].sew_frames == 0
@@ -188,13 +192,15 @@ def test_a_recipe_that_raises_is_recorded_and_the_next_one_runs(monkeypatch):
     from gcdts.drape import pipeline
     err = pipeline.DrapeError("cloth solver failed: panel 'cuff' cannot be triangulated",
                               sample="x")
-    drape, calls = _fake_drape(pipeline, (err, None))
+    # both 3 cm recipes cannot triangulate; staged (the full mesh) runs next
+    drape, calls = _fake_drape(pipeline, (err, err, None))
     monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
     r = pipeline.drape_with_recipes(None, None, None, sdf=object())
-    assert r.solver["recipe"] == "staged" and r.vertices[0, 0] == 2.0
-    first = r.solver["attempts"][0]
+    assert r.solver["recipe"] == "staged" and r.vertices[0, 0] == 3.0
+    first, second = r.solver["attempts"][:2]
     assert first["recipe"] == "coarse-vbd" and first["error"] and "triangulated" in first["failures"][0]
-    drape, calls = _fake_drape(pipeline, (err, err))
+    assert second["recipe"] == "limited-vbd" and second["error"]
+    drape, calls = _fake_drape(pipeline, (err, err, err))
     monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
     with pytest.raises(pipeline.DrapeError, match="triangulated"):
         pipeline.drape_with_recipes(None, None, None, sdf=object())

@@ -125,7 +125,8 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
     (rest coordinates ``rest`` m, waist ring ``attach``) there with Style3D for
     ``cfg.settle_frames`` (body at full size, no sewing, the waist held at the height the coarse
-    drape left it: with a floor instead, dresses crept up the body). Returns (the settle's
+    drape left it: with a floor instead, dresses crept up the body; strain limiting in this
+    settle only, the coarse mesh is carried over whatever its stretch). Returns (the settle's
     SimResult with the coarse frames added, a record of the coarse stage)."""
     from dataclasses import replace
 
@@ -175,10 +176,12 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 # Figures for each: docs/benchmarks.md (Draping).
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
-COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True}
-SOFT_VBD = {**COARSE_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
-RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD, "soft-vbd": SOFT_VBD}
-DEFAULT_RECIPES = ("coarse-vbd", "staged", "soft-vbd", "snap")
+COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0}
+LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
+SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
+RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
+           "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD}
+DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
 # attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
@@ -186,6 +189,7 @@ DEFAULT_RECIPES = ("coarse-vbd", "staged", "soft-vbd", "snap")
 # stretch failures. Targeted, the chain passes the same designs with at most two attempts each.
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other"},
+    "limited-vbd": {"blew up", "seam", "inside", "stretch", "settle", "other"},
     "staged": {"blew up", "seam", "inside", "stretch", "settle", "other"},
     "soft-vbd": {"resting", "fell"},
     "snap": {"resting", "fell"},
