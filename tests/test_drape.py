@@ -163,21 +163,29 @@ def test_pants_use_the_legs_apart_body(gcd_spec_files, garmentcode_assets):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("recipe", ["staged", "snap", "coarse-vbd"])
+@pytest.mark.parametrize("recipe", ["staged", "snap", "coarse-vbd", "limited-vbd", "soft-vbd"])
 def test_fidelity_to_gcd_sims(gcd_sample_dirs, recipe):
     """Drape GCD's own box meshes on their bodies with each recipe; compare with GCD's sims
     (docs/benchmarks.md has the table). Bounds sit just above the Chamfer measured, so a
-    regression fails. Staged sewing is close on the three pants (0.43-1.22 cm) and far off on
-    the gored dress rand_0AAY3NQH8J, whose flared skirt stays standing (14.9 cm; snap: 5.0);
+    regression fails. Staged sewing is close on the three pants (0.49-1.20 cm) and far off on
+    the gored dress rand_0AAY3NQH8J, whose flared skirt stays standing (15.3 cm; snap: 5.4);
     coarse-vbd is as close or closer on all five (0.43-0.83 cm on the pants, 1.75 and 3.15 cm
-    on the dresses); both dresses' folders hold another pose of their body."""
+    on the dresses); both dresses' folders hold another pose of their body. With strain limiting
+    (limited-vbd) the pants stay as close (0.49-0.88 cm) though two of them then miss the
+    stretch gate; soft-vbd brings the dresses closer (2.93 and 1.63 cm)."""
     bound = {"staged": {"rand_2CU0AIB2VI": 0.7, "rand_0YN1FIW5GU": 1.0, "rand_3MX8P0MTR6": 1.6,
                         "rand_0AAY3NQH8J": 16.0, "rand_ZQFHURJ27G": 5.0},
              "snap": {"rand_2CU0AIB2VI": 1.0, "rand_0YN1FIW5GU": 2.0, "rand_3MX8P0MTR6": 3.0,
                       "rand_0AAY3NQH8J": 6.0, "rand_ZQFHURJ27G": 6.0},
              "coarse-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 0.9,
                             "rand_3MX8P0MTR6": 1.1, "rand_0AAY3NQH8J": 3.6,
-                            "rand_ZQFHURJ27G": 2.1}}[recipe]
+                            "rand_ZQFHURJ27G": 2.1},
+             "limited-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 1.0,
+                             "rand_3MX8P0MTR6": 1.0, "rand_0AAY3NQH8J": 3.5,
+                             "rand_ZQFHURJ27G": 2.0},
+             "soft-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 1.0,
+                          "rand_3MX8P0MTR6": 1.0, "rand_0AAY3NQH8J": 3.2,
+                          "rand_ZQFHURJ27G": 1.8}}[recipe]
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import fidelity
     from gcdts.drape.newton_solver import NewtonConfig
