@@ -116,7 +116,7 @@ def _fake_drape(pipeline, outcomes):
     from gcdts.drape.metrics import DrapeQuality
     calls = []
 
-    def drape(box, bv, bf, *, config, sdf, waist_level_cm):
+    def drape(box, bv, bf, *, config, sdf, waist_level_cm, coarse_cache=None):
         calls.append(config)
         out = outcomes[len(calls) - 1]
         if isinstance(out, Exception):
@@ -204,3 +204,41 @@ def test_a_recipe_that_raises_is_recorded_and_the_next_one_runs(monkeypatch):
     monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
     with pytest.raises(pipeline.DrapeError, match="triangulated"):
         pipeline.drape_with_recipes(None, None, None, sdf=object())
+
+
+def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
+    """coarse-vbd and limited-vbd differ only in the full-mesh settle: with a shared cache the
+    second attempt takes the first one's coarse drape instead of simulating it again; another
+    coarse spacing simulates its own."""
+    from gcdts.drape import newton_solver, pipeline
+    from gcdts.drape.boxmesh import build_box_mesh
+    from gcdts.gcd import read_sample
+    from gcdts.gcd.body import read_body
+
+    calls = []
+
+    def simulate(positions, faces, panel_uv, panel_faces, bv, bf, attach, config, **kw):
+        calls.append((len(positions), config.strain_limit))
+        return newton_solver.SimResult(np.asarray(positions, float), 3, 0.0, True, 0.0)
+
+    monkeypatch.setattr(newton_solver, "simulate", simulate)
+    d = gcd_sample_dirs[0]
+    box = build_box_mesh(read_sample(d).pattern, 1.0)
+    body = read_body(next(d.glob("*.obj")))
+    rest = pipeline.rest_coordinates(box) / 100.0
+    attach = box.labelled_vertices("lower_interface")
+    cache: dict = {}
+    infos = []
+    for recipe in ("coarse-vbd", "limited-vbd"):
+        cfg = newton_solver.NewtonConfig(**pipeline.RECIPES[recipe])
+        _, info = pipeline._coarse_then_fine(box, rest, attach, body.vertices, body.faces, cfg,
+                                             None, cache)
+        infos.append(info)
+    coarse_n = infos[0]["n_vertices"]
+    # coarse (limit off), settle (off), settle (on): the coarse stage ran once
+    assert calls == [(coarse_n, 0.0), (box.n_orig, 0.0), (box.n_orig, 0.05)]
+    assert [i["reused"] for i in infos] == [False, True]
+    cfg = newton_solver.NewtonConfig(**pipeline.RECIPES["soft-vbd"])
+    _, info = pipeline._coarse_then_fine(box, rest, attach, body.vertices, body.faces, cfg,
+                                         None, cache)
+    assert not info["reused"] and info["n_vertices"] > coarse_n and len(calls) == 5

@@ -70,11 +70,15 @@ def rest_coordinates(box: BoxMesh) -> np.ndarray:
 
 def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, *,
                    config=None, sdf: BodySDF | None = None,
-                   waist_level_cm: float | None = None) -> DrapeResult:
+                   waist_level_cm: float | None = None,
+                   coarse_cache: dict | None = None) -> DrapeResult:
     """Drape ``box`` on the body (``body_vertices`` [B, 3] cm in the garment frame).
 
     ``waist_level_cm``: the body's waist height (GarmentCode's ``_waist_level``, in the garment
     frame); estimated from the mesh when None. Bottoms' ``lower_interface`` ring is moved there.
+    ``coarse_cache``: a dict shared by the attempts on one garment and body; a coarse stage
+    with the same settings as an earlier one is taken from it instead of simulated again (the
+    CPU drape is deterministic: ``coarse-vbd`` and ``limited-vbd`` share theirs).
     """
     from gcdts.drape.bodyprep import estimate_waist_level
     from gcdts.drape.newton_solver import NewtonConfig, simulate
@@ -90,7 +94,7 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
     try:
         if cfg.coarse_spacing > 0:
             res, coarse_info = _coarse_then_fine(box, rest, attach, body_vertices, body_faces,
-                                                 cfg, waist)
+                                                 cfg, waist, coarse_cache)
         else:
             res = simulate(welded, box.welded_faces, rest, box.faces, body_vertices / 100.0,
                            body_faces, attach, cfg,
@@ -120,27 +124,35 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
 
 def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
                       body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
-                      waist_cm: float | None):
+                      waist_cm: float | None, cache: dict | None = None):
     """Drape a box mesh of the same pattern at ``cfg.coarse_spacing`` with ``cfg.solver``, carry
     the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
     (rest coordinates ``rest`` m, waist ring ``attach``) there with Style3D for
     ``cfg.settle_frames`` (body at full size, no sewing, the waist held at the height the coarse
     drape left it: with a floor instead, dresses crept up the body; strain limiting in this
     settle only, the coarse mesh is carried over whatever its stretch). Returns (the settle's
-    SimResult with the coarse frames added, a record of the coarse stage)."""
+    SimResult with the coarse frames added, a record of the coarse stage). ``cache``: see
+    :func:`drape_box_mesh`."""
     from dataclasses import replace
 
     from gcdts.drape.boxmesh import build_box_mesh
     from gcdts.drape.newton_solver import simulate
     from gcdts.drape.transfer import transfer_positions
 
-    coarse = build_box_mesh(box.pattern, cfg.coarse_spacing)
     bv = body_vertices / 100.0
-    cres = simulate(coarse.welded_vertices / 100.0, coarse.welded_faces,
-                    rest_coordinates(coarse) / 100.0, coarse.faces, bv, body_faces,
-                    coarse.labelled_vertices("lower_interface"),
-                    replace(cfg, coarse_spacing=0.0, strain_limit=0.0),
-                    waist_height=None if waist_cm is None else waist_cm / 100.0)
+    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0)
+    key = (cfg.coarse_spacing, waist_cm, tuple(sorted(ccfg.to_dict().items())))
+    reused = cache is not None and key in cache
+    if reused:
+        coarse, cres = cache[key]
+    else:
+        coarse = build_box_mesh(box.pattern, cfg.coarse_spacing)
+        cres = simulate(coarse.welded_vertices / 100.0, coarse.welded_faces,
+                        rest_coordinates(coarse) / 100.0, coarse.faces, bv, body_faces,
+                        coarse.labelled_vertices("lower_interface"), ccfg,
+                        waist_height=None if waist_cm is None else waist_cm / 100.0)
+        if cache is not None:
+            cache[key] = (coarse, cres)
     start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
@@ -150,7 +162,7 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
                    waist_height=None)
     info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
             "frames": cres.frames, "settled": cres.settled, "final_speed": cres.final_speed,
-            "seconds": round(cres.seconds, 3)}
+            "seconds": 0.0 if reused else round(cres.seconds, 3), "reused": reused}
     res.frames += cres.frames
     return res, info
 
@@ -237,6 +249,7 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
         names = names[:1]
     attempts, results, errors = [], [], []
     sdf = sdf or BodySDF(body_vertices, body_faces)
+    coarse_cache: dict = {}
     missed: set[str] = set()
     for k, name in enumerate(names):
         if k > 0 and not (missed & RECIPE_TARGETS[name]):
@@ -244,7 +257,7 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
         cfg = NewtonConfig(**{**(overrides or {}), **RECIPES[name]})
         try:
             r = drape_box_mesh(box, body_vertices, body_faces, config=cfg, sdf=sdf,
-                               waist_level_cm=waist_level_cm)
+                               waist_level_cm=waist_level_cm, coarse_cache=coarse_cache)
         except DrapeError as exc:
             # e.g. the 3 cm box mesh of coarse-vbd cannot be triangulated: the next recipe runs
             errors.append(exc)
