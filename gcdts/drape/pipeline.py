@@ -168,24 +168,23 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 
 
 # Recipes: NewtonConfig settings a drape is tried with, in order (DEFAULT_RECIPES), until one
-# passes every gate.
+# passes every gate. Figures for each: docs/benchmarks.md (Draping); passes on 100 GCD designs
+# in the default chain: coarse-vbd 53, limited-vbd 16, staged 3, soft-vbd 5, snap 5 (82).
 # - coarse-vbd: Newton's VBD solver on a 3 cm box mesh of the same pattern (staged sewing, a
 #   floor), carried to the full mesh and settled there with Style3D: flared skirts swing down
-#   and fold instead of standing off as cones. Tried first: alone it passes as many of 100 GCD
-#   designs as staged sewing (51 vs 52, partly different ones), in less time, and it is the
-#   closest to GCD's own sims.
+#   and fold instead of standing off as cones. Tried first; no strain limiting, which makes
+#   garments tighter than their body worse (GCD's pants samples).
+# - limited-vbd: coarse-vbd with strain limiting in the full-mesh settle (NewtonConfig's
+#   default; gcdts.drape.strain): stretch the contact left in one place spreads to the slack
+#   cloth beside it. It shares coarse-vbd's coarse drape (drape_box_mesh's coarse_cache).
 # - staged (NewtonConfig's defaults): staged sewing with Style3D on the full mesh.
-# - soft-vbd: coarse-vbd on a 2 cm box mesh with a tenth of the bending stiffness (GCD's own
+# - soft-vbd: limited-vbd on a 2 cm box mesh with a tenth of the bending stiffness (GCD's own
 #   simulator uses a "very soft fabric" bending setting): folds small enough for a flared
 #   skirt to hang closer to the legs; about twice coarse-vbd's time, so a fallback for
 #   resting failures only.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
-#   the other two leave standing off the body.
-# Every recipe ends with strain limiting (NewtonConfig.strain_limit, from the frame after its
-# sewing and growth; in coarse-vbd, in the full-mesh settle only): on the 18 of 100 GCD designs
-# that missed only the stretch gate it passes 13 (the rest are narrower than the body).
-# Figures for each: docs/benchmarks.md (Draping).
+#   the others leave standing off the body.
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0}
@@ -198,7 +197,8 @@ DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
 # attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
 # drapes, none of 21 resting failures; snap rescued 5 of 21 resting failures and none of 18
-# stretch failures. Targeted, the chain passes the same designs with at most two attempts each.
+# stretch failures; strain limiting rescued stretch failures (limited-vbd 16 of 26 tried), the
+# softer, finer soft-vbd resting ones (5 of 22).
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other"},
     "limited-vbd": {"blew up", "seam", "inside", "stretch", "settle", "other"},
