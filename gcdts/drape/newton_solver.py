@@ -305,6 +305,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
 
     dt = 1.0 / cfg.fps / cfg.substeps
     floor_y = float(body_vertices[:, 1].min()) + cfg.thickness
+
+    def contact(state, friction):
+        """Body collision (and the floor) on the cloth's positions and velocities."""
+        wp.launch(_collide_kernel, n, [mesh.id, state.particle_q, state.particle_qd,
+                                       cfg.thickness, friction, 0.1])
+        if cfg.floor:
+            wp.launch(_floor_kernel, n, [state.particle_q, state.particle_qd, floor_y, 0.5])
     settled = False
     speed = float("inf")
     frame = 0
@@ -345,21 +352,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                                                         (0 if frame > cfg.attach_hold else
                                                          2 if frame >= cfg.attach_floor_from else 1),
                                                         state0.particle_q, state0.particle_qd])
-            fric = cfg.grow_friction if frame <= cfg.grow_end else cfg.friction
-            wp.launch(_collide_kernel, n, [mesh.id, state0.particle_q, state0.particle_qd,
-                                           cfg.thickness, fric, 0.1])
-            if cfg.floor:
-                wp.launch(_floor_kernel, n, [state0.particle_q, state0.particle_qd, floor_y, 0.5])
+            contact(state0, cfg.grow_friction if frame <= cfg.grow_end else cfg.friction)
             if cfg.damping > 0:
                 wp.launch(_damp_kernel, n, [state0.particle_qd, 1.0 - cfg.damping])
         if limiter is not None and frame >= strain_from:
             for _ in range(cfg.strain_rounds):
                 limiter.project_warp(state0.particle_q, cfg.strain_iterations)
-                wp.launch(_collide_kernel, n, [mesh.id, state0.particle_q, state0.particle_qd,
-                                               cfg.thickness, cfg.friction, 0.1])
-                if cfg.floor:
-                    wp.launch(_floor_kernel, n, [state0.particle_q, state0.particle_qd, floor_y,
-                                                 0.5])
+                contact(state0, cfg.friction)
         if progress is not None:
             progress(frame)
         # Speed from the frame-to-frame displacement: the solver's velocities include the

@@ -81,11 +81,14 @@ class StrainLimiter:
                         wp.array(self.edges[:, 1].astype(np.int32), dtype=int),
                         wp.array(self.lo.astype(np.float32), dtype=float),
                         wp.array(self.hi.astype(np.float32), dtype=float),
-                        wp.array(self.inv_mass.astype(np.float32), dtype=float))
-        ei, ej, lo, hi, w = self._wp
-        n = q.shape[0]
-        dx = wp.zeros(n, dtype=wp.vec3)
-        cnt = wp.zeros(n, dtype=float)
+                        wp.array(self.inv_mass.astype(np.float32), dtype=float),
+                        # per-vertex accumulators, zeroed by the apply kernel after every pass
+                        wp.zeros(len(self.inv_mass), dtype=wp.vec3),
+                        wp.zeros(len(self.inv_mass), dtype=float))
+        ei, ej, lo, hi, w, dx, cnt = self._wp
+        n = len(self.inv_mass)
+        if q.shape[0] != n:
+            raise ValueError(f"{q.shape[0]} positions for a mesh of {n} vertices")
         for _ in range(iterations):
             wp.launch(_KERNELS["edges"], len(self.edges), [q, ei, ej, lo, hi, w, dx, cnt])
             wp.launch(_KERNELS["apply"], n, [q, dx, cnt, float(relax)])
