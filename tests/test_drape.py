@@ -143,8 +143,36 @@ def test_auto_body_needs_a_body_folder(tmp_path):
     with pytest.raises(SampleError, match="mean_all not found"):
         resolve_body(job, pattern, "auto", [])
     if (GC_ASSETS / "bodies").is_dir():
-        path, body_id, _ = resolve_body(job, pattern, "auto", [str(GC_ASSETS / "bodies")])
-        assert body_id == "mean_all"
+        body, body_id, _ = resolve_body(job, pattern, "auto", [str(GC_ASSETS / "bodies")])
+        assert body_id == "mean_all" and body.path.name == "mean_all.obj"
+
+
+def test_gcd_folder_with_the_other_pose_drapes_on_its_reposed_body(gcd_sample_dirs,
+                                                                    garmentcode_assets, tmp_path):
+    """rand_ZQFHURJ27G names 02540_straight but holds 02540_apart.obj: `gcdts drape` resolves the
+    reposed straight body (GCD's own sim lies outside it), and the sample it writes carries that
+    mesh under the name asked for, so reading the output back finds it without substitution."""
+    from gcdts.drape.boxmesh import box_mesh_from_sample
+    from gcdts.drape.job import find_jobs, resolve_body
+    from gcdts.drape.writer import write_gcd_sample
+    from gcdts.gcd import find_body_mesh, read_body, read_sample
+    from gcdts.pattern import load_pattern
+    folder = next(d for d in gcd_sample_dirs if d.name == "rand_ZQFHURJ27G")
+    (job,) = find_jobs([folder])
+    body, body_id, note = resolve_body(job, load_pattern(job.spec), "auto",
+                                       [str(garmentcode_assets / "bodies")])
+    assert body_id == "02540_straight" and "reposed apart → straight" in note
+    assert body.path.name == "02540_apart.obj"
+    s = read_sample(folder)
+    out = tmp_path / s.name
+    out.mkdir()
+    write_gcd_sample(out, s.name, box_mesh_from_sample(s), s.sim_vertices,
+                     measurements=s.measurements, body_id=body_id, body_obj=body)
+    path, found = find_body_mesh(out, read_sample(out).measurements)
+    assert path == out / "02540_straight.obj" and "not found" not in found
+    back = read_body(path)
+    assert np.allclose(back.vertices, body.vertices, atol=1e-4)
+    assert np.array_equal(back.faces, body.faces)
 
 
 def test_pants_use_the_legs_apart_body(gcd_spec_files, garmentcode_assets):
@@ -155,7 +183,7 @@ def test_pants_use_the_legs_apart_body(gcd_spec_files, garmentcode_assets):
         job = _job_for_spec(spec)
         design = yaml.safe_load(open(job.design_params))["design"]["meta"]["bottom"]["v"]
         if design == "Pants":
-            path, body_id, _ = resolve_body(job, load_pattern(spec), "auto",
+            _, body_id, _ = resolve_body(job, load_pattern(spec), "auto",
                                             [str(garmentcode_assets / "bodies")])
             assert body_id == "mean_all_apart"
             return

@@ -197,3 +197,37 @@ def test_unsafe_body_name_is_refused(tmp_path):
     from gcdts.gcd.body import body_name_of
     with pytest.raises(SampleError, match="unsafe"):
         body_name_of({"body_sample": "../../etc/passwd"})
+
+
+def test_apart_mesh_of_a_straight_body_is_reposed(garmentcode_assets, gcd_sample_dirs, tmp_path):
+    """Two GCD folders hold the _apart mesh of the _straight body their garment was draped on
+    (SOURCES.md). Reposed with the template bodies, GCD's own sim no longer cuts into the legs:
+    the reposed body is the one GCD draped on, to within what the sim's contact gap allows."""
+    from gcdts.drape.metrics import BodySDF
+    from gcdts.gcd import read_sample_body
+    for sid, before in (("rand_0AAY3NQH8J", 0.05), ("rand_ZQFHURJ27G", 0.001)):
+        s = read_sample(next(d for d in gcd_sample_dirs if d.name == sid))
+        assert s.measurements["body_sample"].endswith("_straight")
+        apart, note0 = read_sample_body(s.folder, s.measurements)      # no templates: as found
+        assert "not found; using" in note0 and apart.name.endswith("_apart")
+        body, note = read_sample_body(s.folder, s.measurements, [garmentcode_assets / "bodies"])
+        assert "reposed apart → straight" in note and body.name == s.measurements["body_sample"]
+        assert np.array_equal(body.faces, apart.faces)
+        inside0 = np.mean(BodySDF(apart.vertices, apart.faces)(s.sim_vertices) < -0.05)
+        inside = np.mean(BodySDF(body.vertices, body.faces)(s.sim_vertices) < -0.05)
+        assert inside0 > before and inside < 1e-4, (sid, inside0, inside)
+        # the legs swing in by up to a few cm; the rest rises by under 1 cm (legs apart stand
+        # lower); the feet still stand on y = 0
+        moved = np.linalg.norm(body.vertices - apart.vertices, axis=1)
+        assert 2.0 < moved.max() < 10.0 and np.median(moved) < 1.0 and np.mean(moved > 1.0) > 0.1
+        assert body.vertices[:, 1].min() == pytest.approx(0.0, abs=0.05)
+    # a body of another topology is not reposed: the note says so and the mesh is unchanged
+    from gcdts.gcd.body import read_body as rb, repose
+    smpl = rb(garmentcode_assets / "bodies/f_smpl_average_A40.obj")
+    tpl = rb(garmentcode_assets / "bodies/mean_all.obj")
+    assert repose(smpl.vertices, smpl.faces, tpl, tpl) is None
+    folder = tmp_path / "rand_X"
+    folder.mkdir()
+    shutil.copy(garmentcode_assets / "bodies/f_smpl_average_A40.obj", folder / "07000_apart.obj")
+    b, note = read_sample_body(folder, {"body_sample": "07000_straight"}, [garmentcode_assets / "bodies"])
+    assert "not reposed" in note and np.array_equal(b.vertices, smpl.vertices)

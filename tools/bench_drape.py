@@ -26,6 +26,7 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 SAMPLES = REPO.parent / "shared" / "data" / "gcd" / "samples"
+BODIES = REPO.parent / "shared" / "data" / "garmentcode" / "bodies"
 
 
 def _load():
@@ -64,7 +65,7 @@ def fidelity(args):
     from gcdts.drape.newton_solver import NewtonConfig
     from gcdts.drape.pipeline import RECIPES, check_recipes, drape_box_mesh
     from gcdts.gcd import read_sample
-    from gcdts.gcd.body import read_body
+    from gcdts.gcd.body import read_sample_body
 
     # newton: the drape recipes (gcdts.drape.pipeline.RECIPES); the pipeline keeps the first
     # that passes every gate
@@ -80,7 +81,11 @@ def fidelity(args):
         if only is not None and d.name not in only:
             continue
         s = read_sample(d)
-        body = read_body(next(d.glob("*.obj")))
+        # the sample's own body; a folder holding the _apart mesh of the _straight body GCD
+        # draped on gets it reposed with GarmentCode's template bodies (gcdts.gcd.read_sample_body)
+        body, note = read_sample_body(d, s.measurements, [BODIES])
+        if "reposed" in note:
+            print(f"<!-- {d.name}: {note} -->")
         sdf = BodySDF(body.vertices, body.faces)
         box = box_mesh_from_sample(s)
         g = measure(s.sim_vertices, s.faces, s.uv2d, s.orig_id, s.n_stitch_vertices, sdf,

@@ -88,16 +88,19 @@ def builtin_body_dirs() -> list[Path]:
     return [Path(p) for p in env.split(os.pathsep) if p]
 
 
-def resolve_body(job: DrapeJob, pattern, body_arg: str, body_dirs: list[str]) -> tuple[Path, str, str]:
-    """→ (body mesh path, body id, note). ``body_arg``: a mesh file, or ``auto`` (the sample's
-    own ``body_sample``, else ``mean_all``; pants take the ``_apart`` variant of ``mean_all``)."""
-    from gcdts.gcd.body import body_name_of, find_body_mesh, read_measurements
+def resolve_body(job: DrapeJob, pattern, body_arg: str, body_dirs: list[str]):
+    """→ (body in the garment frame, body id, note). ``body_arg``: a mesh file, or ``auto`` (the
+    sample's own ``body_sample``, else ``mean_all``; pants take the ``_apart`` variant of
+    ``mean_all``). A sample folder holding another pose of its body (the ``_apart`` mesh of a
+    ``_straight`` body) gets that mesh reposed when the body folders hold GarmentCode's template
+    bodies (:func:`gcdts.gcd.read_sample_body`); its ``name`` is then the body asked for."""
+    from gcdts.gcd.body import body_name_of, read_body, read_measurements, read_sample_body
 
     if body_arg != "auto":
         path = Path(body_arg)
         if not path.is_file():
             raise SampleError("body mesh not found", file=path, sample=job.id)
-        return path, path.stem, f"body {path.name} (given)"
+        return read_body(path), path.stem, f"body {path.name} (given)"
     meas = read_measurements(job.measurements) if job.measurements else {}
     name = body_name_of(meas)
     design = None
@@ -107,11 +110,11 @@ def resolve_body(job: DrapeJob, pattern, body_arg: str, body_dirs: list[str]) ->
         meas = dict(meas, body_sample="mean_all_apart")
     folder = Path(job.folder) if job.folder else Path(job.spec).parent
     dirs = [*body_dirs, *builtin_body_dirs()]
-    path, note = find_body_mesh(folder, meas, dirs)
-    if path is None:
+    body, note = read_sample_body(folder, meas, dirs)
+    if body is None:
         raise SampleError(f"{note} (searched the sample folder and {', '.join(map(str, dirs)) or 'no body folders'}; "
                           "pass --body FILE or --body-dir DIR)", file=folder, sample=job.id)
-    return path, path.stem, note
+    return body, body.name, note
 
 
 def drape_task(payload: dict) -> dict:
@@ -124,7 +127,7 @@ def drape_task(payload: dict) -> dict:
     from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.gcd import read_sample
-    from gcdts.gcd.body import read_body, read_measurements
+    from gcdts.gcd.body import read_measurements
     from gcdts.pattern import load_pattern
 
     job = DrapeJob(**{k: payload[k] for k in DrapeJob.__dataclass_fields__})
@@ -141,9 +144,11 @@ def drape_task(payload: dict) -> dict:
         box = build_box_mesh(pattern, float(payload.get("spacing", 1.0)))
         box_source = "built"
     seconds["boxmesh"] = round(time.perf_counter() - t0, 3)
-    body_path, body_id, body_note = resolve_body(job, pattern, payload.get("body", "auto"),
-                                                 payload.get("body_dirs", []))
-    body = read_body(body_path)
+    body, body_id, body_note = resolve_body(job, pattern, payload.get("body", "auto"),
+                                            payload.get("body_dirs", []))
+    body_path = body.path
+    # a reposed body is written as a mesh; a body read as it is, copied
+    body_obj = body if "reposed" in body_note else body_path
     # The spec's measurements describe its own body (auto); a body given by --body may not
     # match them, so its waist is estimated from the mesh instead.
     meas = read_measurements(job.measurements) if job.measurements else {}
@@ -158,7 +163,10 @@ def drape_task(payload: dict) -> dict:
               "n_vertices": int(len(box.vertices)), "quality": result.quality.to_dict(),
               "solver": {k: v for k, v in result.solver.items() if k != "config"}}
     meta = {"source": "gcd" if body_id.startswith("mean_all") or job.folder else "user",
-            "file": body_path.name, "y_shift_cm": body.y_shift_cm}
+            "file": f"{body_id}.obj" if body_obj is body else body_path.name,
+            "y_shift_cm": body.y_shift_cm}
+    if body_obj is body:
+        meta["reposed_from"] = body_path.name
     if not result.ok:
         seconds["total"] = round(time.perf_counter() - t0, 3)
         if payload.get("keep_failed"):
@@ -168,7 +176,7 @@ def drape_task(payload: dict) -> dict:
             bad.mkdir(parents=True)
             write_gcd_sample(bad, job.id, box, result.vertices,
                              spec_json=Path(job.spec).read_text(), measurements=meas,
-                             body_id=body_id, body_obj=body_path, body_meta=meta)
+                             body_id=body_id, body_obj=body_obj, body_meta=meta)
             atomic_write_json(bad / "drape_failure.json", {**record, "failures": result.failures})
         raise DrapeError("quality gates missed: " + "; ".join(result.failures), file=job.spec,
                          sample=job.id).with_record(record, seconds)
@@ -176,7 +184,7 @@ def drape_task(payload: dict) -> dict:
     with ds.staging(job.id, replace=bool(payload.get("replace", False))) as tmp:
         files = write_gcd_sample(tmp, job.id, box, result.vertices,
                                  spec_json=Path(job.spec).read_text(), measurements=meas,
-                                 body_id=body_id, body_obj=body_path, body_meta=meta)
+                                 body_id=body_id, body_obj=body_obj, body_meta=meta)
         hashes = {name: sha256_file(p) for name, p in files.items()}
     seconds["total"] = round(time.perf_counter() - t0, 3)
     record.update({"status": "done", "seconds": seconds, "files": hashes})

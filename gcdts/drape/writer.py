@@ -19,7 +19,8 @@ import yaml
 from gcdts.dataset.store import atomic_write_bytes, atomic_write_json
 from gcdts.drape.boxmesh import BoxMesh
 from gcdts.errors import GcdtsError
-from gcdts.io import write_ply
+from gcdts.gcd.body import Body
+from gcdts.io import write_obj, write_ply
 
 
 def _check_duplication_map(vertices: np.ndarray, orig_id: np.ndarray, what: str, path: Path):
@@ -36,11 +37,12 @@ def _check_duplication_map(vertices: np.ndarray, orig_id: np.ndarray, what: str,
 
 def write_gcd_sample(folder: str | Path, sample_id: str, box: BoxMesh, sim_vertices: np.ndarray,
                      *, spec_json: str | None = None, measurements: dict | None = None,
-                     body_id: str, body_obj: str | Path | None = None,
+                     body_id: str, body_obj: str | Path | Body | None = None,
                      body_meta: dict | None = None) -> dict[str, Path]:
     """Write the files into ``folder`` (which must exist; callers stage it). ``sim_vertices``
     [N, 3] cm in PLY order. ``spec_json``: the spec text to store (default: the pattern
-    re-serialised). ``body_obj``: a body mesh file to copy (metres) as ``<body_id>.obj``;
+    re-serialised). ``body_obj``: a body mesh file to copy (metres) as ``<body_id>.obj``, or a
+    :class:`~gcdts.gcd.body.Body` made here (a reposed body) to write there;
     ``body_meta``: the ``body_meta.json`` content (None: neither is written here).
     Returns name → path of every file written."""
     folder = Path(folder)
@@ -74,7 +76,13 @@ def write_gcd_sample(folder: str | Path, sample_id: str, box: BoxMesh, sim_verti
 
     if body_obj is not None:
         dst = folder / f"{body_id}.obj"
-        shutil.copyfile(body_obj, dst)
+        if isinstance(body_obj, Body):
+            # a body made here (reposed): metres, in the file frame it was read in
+            v = body_obj.vertices.copy()
+            v[:, 1] -= body_obj.y_shift_cm
+            write_obj(dst, v / 100.0, body_obj.faces, body_obj.uv, body_obj.face_uv)
+        else:
+            shutil.copyfile(body_obj, dst)
         out[dst.name] = dst
     if body_meta is not None:      # None: the caller writes the body files itself
         meta_path = folder / "body_meta.json"

@@ -86,3 +86,70 @@ def find_body_mesh(folder: Path, measurements: dict,
     if others:
         return others[0], f"body {name} not found; using {others[0].name} (same body shape, other pose)"
     return None, f"body {name} not found"
+
+
+# GarmentCode's template body in its two poses (same mesh, legs straight or apart); GCD's random
+# bodies share this topology, so the pose change between the templates carries over to them.
+POSE_TEMPLATES = {"straight": "mean_all", "apart": "mean_all_apart"}
+
+
+def _template_pair(dirs, have: str, want: str):
+    found = {}
+    for pose in (have, want):
+        name = POSE_TEMPLATES.get(pose)
+        if name is None:
+            return None
+        for d in map(Path, dirs):
+            for c in (d / f"{name}.obj", d / "meshes" / f"{name}.obj"):
+                if c.is_file():
+                    found.setdefault(pose, c)
+        if pose not in found:
+            return None
+    return found[have], found[want]
+
+
+def repose(vertices: np.ndarray, faces: np.ndarray, template_from: Body,
+           template_to: Body) -> np.ndarray | None:
+    """Carry the pose change between two template bodies onto a body of the same topology:
+    ``vertices + (template_to - template_from)`` (all in one frame, cm). The leg rotation of a
+    GarmentCode body differs little between body shapes, so this is close; checked on GCD's own
+    sims, which end 0.00% inside the reposed bodies (tests/test_gcd_sample.py). None when the
+    topology differs (vertex count or faces)."""
+    if (len(vertices) != len(template_from.vertices) or
+            len(template_from.vertices) != len(template_to.vertices) or
+            not np.array_equal(np.asarray(faces), np.asarray(template_from.faces)) or
+            not np.array_equal(np.asarray(template_from.faces), np.asarray(template_to.faces))):
+        return None
+    return np.asarray(vertices, np.float64) + (template_to.vertices - template_from.vertices)
+
+
+def read_sample_body(folder: str | os.PathLike, measurements: dict,
+                     body_dirs=()) -> tuple[Body | None, str]:
+    """The body a sample was draped on, in the garment frame: :func:`find_body_mesh`, and when
+    the folder holds only another pose of the same body shape (GCD redistributions holding the
+    ``_apart`` mesh of a ``_straight`` body), that mesh reposed with the GarmentCode template
+    bodies when ``body_dirs`` hold them (:func:`repose`). Returns (body or None, note)."""
+    folder = Path(folder)
+    dirs = list(body_dirs)
+    path, note = find_body_mesh(folder, measurements, dirs)
+    if path is None:
+        return None, note
+    if "not found; using" not in note:
+        return read_body(path), note
+    want = body_name_of(measurements).rsplit("_", 1)[-1]
+    have = path.stem.rsplit("_", 1)[-1]
+    pair = _template_pair(dirs, have, want)
+    if pair is None:
+        return read_body(path), note
+    raw = read_body(path, y_shift=False)
+    src, dst = (read_body(t, y_shift=False) for t in pair)
+    moved = repose(raw.vertices, raw.faces, src, dst)
+    if moved is None:
+        return read_body(path), note + " (not reposed: its mesh is not the template's topology)"
+    shift = max(0.0, -float(moved[:, 1].min()))
+    moved[:, 1] += shift
+    name = body_name_of(measurements)
+    body = Body(moved, raw.faces, path, shift, raw.uv, raw.face_uv, name)
+    return body, (f"body {name} not found; {path.name} reposed {have} → {want} with "
+                  f"{pair[0].stem} → {pair[1].stem}")
+

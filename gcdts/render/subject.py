@@ -3,7 +3,8 @@
 A garment folder is GCD's format (or ``gcdts synth``/``drape`` output in the same format): the
 draped mesh is ``_sim.ply`` (cm; same vertex order and faces as the box mesh), the panels and
 exact 2D coordinates come from :func:`gcdts.gcd.read_sample`, the body mesh from
-:func:`gcdts.gcd.find_body_mesh` and its provenance from ``body_meta.json`` when present.
+:func:`gcdts.gcd.read_sample_body` (an `_apart` mesh standing in for a `_straight` body is
+reposed) and its provenance from ``body_meta.json`` when present.
 """
 
 from __future__ import annotations
@@ -16,7 +17,7 @@ from pathlib import Path
 import numpy as np
 
 from gcdts.errors import GcdtsError, SampleError
-from gcdts.gcd import find_body_mesh, read_body, read_sample
+from gcdts.gcd import read_sample, read_sample_body
 from gcdts.textures.skin import uv_layout
 
 MIN_PANEL_AREA_M2 = 1e-6      # 1 cm²: a panel smaller than this on the mesh is degenerate
@@ -93,12 +94,14 @@ def load_subject(folder: str | os.PathLike, body_dirs=()) -> Subject:
             raise SampleError("no _sim.ply: the garment is not draped (run gcdts drape first)",
                               file=folder)
         sim_m = gs.sim_vertices / 100.0
-        body_path, note = find_body_mesh(folder, gs.measurements, list(body_dirs))
-        if body_path is None:
+        # an _apart mesh standing in for a _straight body is reposed when body_dirs hold
+        # GarmentCode's template bodies (gcdts.gcd.read_sample_body)
+        body, note = read_sample_body(folder, gs.measurements, list(body_dirs))
+        if body is None:
             raise SampleError(f"{note} (looked in the garment folder"
                               f"{' and ' + ', '.join(map(str, body_dirs)) if body_dirs else ''})",
                               file=folder)
-        body = read_body(body_path)
+        body_path = body.path
         n_panels = len(gs.panel_names)
         area3 = _panel_areas(sim_m, gs.faces, gs.vertex_panel, n_panels)
         area2 = _panel_areas(np.concatenate([gs.uv2d / 100.0, np.zeros((len(gs.uv2d), 1))], axis=1),
@@ -110,7 +113,7 @@ def load_subject(folder: str | os.PathLike, body_dirs=()) -> Subject:
                                   f"({min(area3[k], area2[k]) * 1e4:.3g} cm²)", file=gs.sim_path)
         meta = read_body_meta(folder, body_path)
         warnings = list(gs.warnings)
-        if "not found; using" in note:
+        if "not found;" in note:
             warnings.append(note)
         return Subject(name, folder, _spec_path(gs), list(gs.panel_names), sim_m,
                        np.asarray(gs.faces, np.int64), np.asarray(gs.vertex_panel, np.int64),
