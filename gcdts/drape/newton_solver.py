@@ -104,6 +104,9 @@ class NewtonConfig:
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
+    coarse_frames: int = 0            # > 0: the coarse stage runs at most this many frames (at
+                                      # least 80% of them) instead of max_frames / min_frames
+    coarse_damping: float = -1.0      # >= 0: the coarse stage's damping instead of damping
     settle_frames: int = 70           # at most this many frames of that full-mesh settle
                                       # (Style3D; at least 20, until settled)
     strain_limit: float = 0.05        # strain limiting (gcdts.drape.strain): after every frame

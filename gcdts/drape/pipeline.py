@@ -141,6 +141,10 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 
     bv = body_vertices / 100.0
     ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0)
+    if cfg.coarse_frames > 0:
+        ccfg = replace(ccfg, max_frames=cfg.coarse_frames, min_frames=int(0.8 * cfg.coarse_frames))
+    if cfg.coarse_damping >= 0:
+        ccfg = replace(ccfg, damping=cfg.coarse_damping)
     key = (cfg.coarse_spacing, waist_cm, tuple(sorted(ccfg.to_dict().items())))
     reused = cache is not None and key in cache
     if reused:
@@ -182,6 +186,10 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   simulator uses a "very soft fabric" bending setting): folds small enough for a flared
 #   skirt to hang closer to the legs; about twice coarse-vbd's time, so a fallback for
 #   resting failures only.
+# - hang-vbd: soft-vbd with a coarse stage five times less damped and up to 300 frames long
+#   (at least 240): flared skirts that were still creeping inward when the other recipes
+#   stopped hang closer (a gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage;
+#   GCD's own sim of it 5.2 cm); about three times soft-vbd's time, so tried last.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -190,9 +198,10 @@ SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end"
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0}
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
+HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
-           "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD}
-DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
+           "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD}
+DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "hang-vbd")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
 # attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
@@ -205,6 +214,7 @@ RECIPE_TARGETS = {
     "staged": {"blew up", "seam", "inside", "stretch", "settle", "other"},
     "soft-vbd": {"resting", "fell"},
     "snap": {"resting", "fell"},
+    "hang-vbd": {"resting", "fell"},
 }
 
 
