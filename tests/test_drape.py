@@ -192,37 +192,38 @@ def test_pants_use_the_legs_apart_body(gcd_spec_files, garmentcode_assets):
 
 @pytest.mark.slow
 @pytest.mark.parametrize("recipe", ["staged", "snap", "coarse-vbd", "limited-vbd", "soft-vbd"])
-def test_fidelity_to_gcd_sims(gcd_sample_dirs, recipe):
+def test_fidelity_to_gcd_sims(gcd_sample_dirs, garmentcode_assets, recipe):
     """Drape GCD's own box meshes on their bodies with each recipe; compare with GCD's sims
     (docs/benchmarks.md has the table). Bounds sit just above the Chamfer measured, so a
     regression fails. Staged sewing is close on the three pants (0.49-1.20 cm) and far off on
-    the gored dress rand_0AAY3NQH8J, whose flared skirt stays standing (15.3 cm; snap: 5.4);
-    coarse-vbd is as close or closer on all five (0.43-0.83 cm on the pants, 1.75 and 3.15 cm
-    on the dresses); both dresses' folders hold another pose of their body. With strain limiting
-    (limited-vbd) the pants stay as close (0.49-0.88 cm) though two of them then miss the
-    stretch gate; soft-vbd brings the dresses closer (2.93 and 1.63 cm)."""
+    the gored dress rand_0AAY3NQH8J, whose flared skirt stays standing (15.2 cm; snap: 5.5);
+    coarse-vbd is as close or closer on all five (0.43-0.83 cm on the pants, 1.64 and 3.22 cm
+    on the dresses, draped on their reposed bodies). With strain limiting (limited-vbd) the
+    pants stay as close (0.49-0.88 cm) though two of them then miss the stretch gate; soft-vbd
+    brings the dresses closer (1.53 and 2.84 cm)."""
     bound = {"staged": {"rand_2CU0AIB2VI": 0.7, "rand_0YN1FIW5GU": 1.0, "rand_3MX8P0MTR6": 1.6,
                         "rand_0AAY3NQH8J": 16.0, "rand_ZQFHURJ27G": 5.0},
              "snap": {"rand_2CU0AIB2VI": 1.0, "rand_0YN1FIW5GU": 2.0, "rand_3MX8P0MTR6": 3.0,
                       "rand_0AAY3NQH8J": 6.0, "rand_ZQFHURJ27G": 6.0},
              "coarse-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 0.9,
-                            "rand_3MX8P0MTR6": 1.1, "rand_0AAY3NQH8J": 3.6,
-                            "rand_ZQFHURJ27G": 2.1},
+                            "rand_3MX8P0MTR6": 1.1, "rand_0AAY3NQH8J": 3.5,
+                            "rand_ZQFHURJ27G": 1.9},
              "limited-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 1.0,
                              "rand_3MX8P0MTR6": 1.0, "rand_0AAY3NQH8J": 3.5,
-                             "rand_ZQFHURJ27G": 2.0},
+                             "rand_ZQFHURJ27G": 1.9},
              "soft-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 1.0,
-                          "rand_3MX8P0MTR6": 1.0, "rand_0AAY3NQH8J": 3.2,
+                          "rand_3MX8P0MTR6": 1.0, "rand_0AAY3NQH8J": 3.1,
                           "rand_ZQFHURJ27G": 1.8}}[recipe]
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import fidelity
     from gcdts.drape.newton_solver import NewtonConfig
     from gcdts.drape.pipeline import RECIPES, drape_box_mesh
     from gcdts.gcd import read_sample
-    from gcdts.gcd.body import read_body
+    from gcdts.gcd.body import read_sample_body
     for d in gcd_sample_dirs:
         s = read_sample(d)
-        body = read_body(next(d.glob("*.obj")))
+        # the dresses' folders hold the _apart mesh of their _straight body: reposed
+        body, _ = read_sample_body(d, s.measurements, [garmentcode_assets / "bodies"])
         r = drape_box_mesh(box_mesh_from_sample(s), body.vertices, body.faces,
                            config=NewtonConfig(**RECIPES[recipe]),
                            waist_level_cm=s.measurements["_waist_level"] + body.y_shift_cm)

@@ -6,7 +6,7 @@ import numpy as np
 
 from gcdts.drape.metrics import BodySDF, chamfer, measure
 from gcdts.gcd import read_sample
-from gcdts.gcd.body import read_body
+from gcdts.gcd.body import read_sample_body
 
 
 def _icosphere(radius=10.0, subdiv=3):
@@ -103,19 +103,25 @@ def test_chamfer_of_shifted_clouds():
     assert 0.4 < chamfer(a, a + [0.5, 0, 0]) <= 0.5 + 1e-9
 
 
-def test_gcd_own_sims_against_the_gates(gcd_sample_dirs):
-    """GCD's sims measured with our gates (docs/draping.md records the table). Three of the five
-    pass; rand_2CU0AIB2VI has 90% of edges within ±10% (GCD's solver leaves the pants' hems
-    stretched) and rand_0AAY3NQH8J sits 7% inside its body because the folder ships the _apart
-    mesh of a _straight body (SOURCES.md caveat)."""
-    passed = {}
+def test_gcd_own_sims_against_the_gates(gcd_sample_dirs, garmentcode_assets):
+    """GCD's sims measured with our gates on the bodies GCD draped them on (docs/draping.md
+    records the table; the two dresses' folders hold the _apart mesh of their _straight body,
+    reposed here: gcdts.gcd.read_sample_body). Three of the five pass: rand_2CU0AIB2VI has 90% of
+    edges within ±10% (GCD's solver leaves the pants' hems stretched), and the gored dress
+    rand_0AAY3NQH8J hangs 3.4 cm from its body (its skirt 5.2 cm): GCD's own drape misses our
+    resting gate. On the _apart mesh it was 5-7% inside the legs instead."""
+    passed, resting = {}, {}
     for d in gcd_sample_dirs:
         s = read_sample(d)
-        body = read_body(next(d.glob("*.obj")))
+        body, _ = read_sample_body(d, s.measurements, [garmentcode_assets / "bodies"])
         q = measure(s.sim_vertices, s.faces, s.uv2d, s.orig_id, s.n_stitch_vertices,
                     BodySDF(body.vertices, body.faces), float(body.vertices[:, 1].min()))
         assert q.seam_gap_cm == 0.0            # GCD welds its seams
-        assert 0.3 < q.median_body_cm < 3.0
+        assert q.inside_fraction < 0.001       # GCD rejects sims that cut into the body
+        assert 0.3 < q.median_body_cm < 4.0
         passed[d.name] = q.ok
+        resting[d.name] = q.median_body_cm
     assert passed == {"rand_0AAY3NQH8J": False, "rand_0YN1FIW5GU": True, "rand_2CU0AIB2VI": False,
                       "rand_3MX8P0MTR6": True, "rand_ZQFHURJ27G": True}
+    assert resting["rand_0AAY3NQH8J"] > 3.0 > max(v for k, v in resting.items()
+                                                   if k != "rand_0AAY3NQH8J")

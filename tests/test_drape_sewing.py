@@ -139,13 +139,14 @@ def test_failure_kinds_name_every_gate():
 
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
     """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
-    missed (limited-vbd and staged for stretch / settling, soft-vbd and snap for resting); the
+    missed (limited-vbd and staged for stretch / settling, soft-vbd, snap and hang-vbd for
+    resting); the
     first drape that passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
-    cv, lv, sv = "coarse-vbd", "limited-vbd", "soft-vbd"
+    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "hang-vbd"]
+    cv, lv, sv, hv = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd"
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, [cv], 1.0, cv),
             ((STRETCH, None), True, [cv, lv], 2.0, lv),
@@ -153,6 +154,8 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             ((STRETCH, STRETCH, STRETCH), True, [cv, lv, "staged"], 1.0, cv),
             ((RESTING, None), True, [cv, sv], 2.0, sv),
             ((RESTING, RESTING, None), True, [cv, sv, "snap"], 3.0, "snap"),
+            ((RESTING, RESTING, RESTING, None), True, [cv, sv, "snap", hv], 4.0, hv),
+            ((RESTING, RESTING, RESTING, RESTING), True, [cv, sv, "snap", hv], 1.0, cv),
             ((UNSETTLED, RESTING, RESTING, None), True, [cv, lv, "staged", sv], 4.0, sv),
             ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
@@ -178,6 +181,9 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         assert "soft-vbd" not in by or (by["soft-vbd"].solver == "vbd"
                                         and by["soft-vbd"].coarse_spacing == 2.0
                                         and by["soft-vbd"].bend_ke == 0.1)
+        assert hv not in by or (by[hv].coarse_spacing == 2.0 and by[hv].bend_ke == 0.1
+                                and by[hv].coarse_frames == 300 and by[hv].coarse_damping == 0.01
+                                and by[hv].strain_limit == 0.05)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))
@@ -242,3 +248,22 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     _, info = pipeline._coarse_then_fine(box, rest, attach, body.vertices, body.faces, cfg,
                                          None, cache)
     assert not info["reused"] and info["n_vertices"] > coarse_n and len(calls) == 5
+    soft_n = info["n_vertices"]
+    # hang-vbd: soft-vbd's mesh, but its coarse stage runs longer and less damped, so it is
+    # simulated again, with those settings; the full-mesh settle keeps the recipe's own
+    seen = []
+
+    def simulate2(positions, faces, panel_uv, panel_faces, bv, bf, attach, config, **kw):
+        seen.append(config)
+        return newton_solver.SimResult(np.asarray(positions, float), 3, 0.0, True, 0.0)
+
+    monkeypatch.setattr(newton_solver, "simulate", simulate2)
+    cfg = newton_solver.NewtonConfig(**pipeline.RECIPES["hang-vbd"])
+    _, info = pipeline._coarse_then_fine(box, rest, attach, body.vertices, body.faces, cfg,
+                                         None, cache)
+    coarse, settle = seen
+    assert not info["reused"] and info["n_vertices"] == soft_n
+    assert (coarse.max_frames, coarse.min_frames, coarse.damping) == (300, 240, 0.01)
+    assert coarse.strain_limit == 0.0 and coarse.solver == "vbd"
+    assert settle.solver == "style3d" and settle.damping == cfg.damping == 0.05
+    assert settle.max_frames == 70 and settle.strain_limit == 0.05

@@ -141,11 +141,13 @@ def solver_options(command):
             click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
                          help="Override a NewtonConfig field (e.g. friction=0.02); repeatable."),
             click.option("--recipes", default=None, callback=recipe_list, metavar="A,B,...",
-                         help="Drape recipes tried in order until one passes every gate "
+                         help="Drape recipes tried in order until one passes every gate; "
+                              "after the first, only those that target a gate missed so far "
                               "(coarse-vbd: VBD on a 3 cm mesh, settled on the full mesh; "
-                              "staged: staged sewing, Style3D; soft-vbd: VBD on a 2 cm mesh, "
-                              "softer bending; snap: seams closed at once). Default: all four "
-                              "in that order."),
+                              "limited-vbd: the same with strain limiting; staged: staged "
+                              "sewing, Style3D; soft-vbd: VBD on a 2 cm mesh, softer bending; "
+                              "snap: seams closed at once; hang-vbd: soft-vbd with a longer, "
+                              "less damped coarse stage). Default: all six in that order."),
             click.option("--fallback/--no-fallback", default=True, show_default=True,
                          help="When a drape misses a gate, try the next recipe; with "
                               "--no-fallback only the first recipe is tried.")]):
