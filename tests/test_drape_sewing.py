@@ -145,7 +145,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "hang-vbd"]
+    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
     cv, lv, sv, hv = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd"
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, [cv], 1.0, cv),
@@ -154,8 +154,6 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             ((STRETCH, STRETCH, STRETCH), True, [cv, lv, "staged"], 1.0, cv),
             ((RESTING, None), True, [cv, sv], 2.0, sv),
             ((RESTING, RESTING, None), True, [cv, sv, "snap"], 3.0, "snap"),
-            ((RESTING, RESTING, RESTING, None), True, [cv, sv, "snap", hv], 4.0, hv),
-            ((RESTING, RESTING, RESTING, RESTING), True, [cv, sv, "snap", hv], 1.0, cv),
             ((UNSETTLED, RESTING, RESTING, None), True, [cv, lv, "staged", sv], 4.0, sv),
             ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
@@ -181,9 +179,20 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         assert "soft-vbd" not in by or (by["soft-vbd"].solver == "vbd"
                                         and by["soft-vbd"].coarse_spacing == 2.0
                                         and by["soft-vbd"].bend_ke == 0.1)
-        assert hv not in by or (by[hv].coarse_spacing == 2.0 and by[hv].bend_ke == 0.1
-                                and by[hv].coarse_frames == 300 and by[hv].coarse_damping == 0.01
-                                and by[hv].strain_limit == 0.05)
+
+    # hang-vbd, when added (`--recipes ...,hang-vbd`), runs after the other resting fallbacks,
+    # never for stretch alone
+    for outcomes, tried, kept in [((RESTING,) * 3 + (None,), [cv, sv, "snap", hv], 4.0),
+                                  ((RESTING,) * 4, [cv, sv, "snap", hv], 1.0),
+                                  ((STRETCH,) * 3, [cv, lv, "staged"], 1.0)]:
+        drape, calls = _fake_drape(pipeline, outcomes)
+        monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
+        r = pipeline.drape_with_recipes(None, None, None, recipes=order + [hv], sdf=object())
+        assert [a["recipe"] for a in r.solver["attempts"]] == tried and r.vertices[0, 0] == kept
+        if hv in tried:
+            c = calls[-1]
+            assert (c.solver, c.coarse_spacing, c.bend_ke, c.coarse_frames, c.coarse_damping,
+                    c.strain_limit) == ("vbd", 2.0, 0.1, 300, 0.01, 0.05)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))

@@ -186,10 +186,11 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   simulator uses a "very soft fabric" bending setting): folds small enough for a flared
 #   skirt to hang closer to the legs; about twice coarse-vbd's time, so a fallback for
 #   resting failures only.
-# - hang-vbd: soft-vbd with a coarse stage five times less damped and up to 300 frames long
-#   (at least 240): flared skirts that were still creeping inward when the other recipes
-#   stopped hang closer (a gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage;
-#   GCD's own sim of it 5.2 cm); about three times soft-vbd's time, so tried last.
+# - hang-vbd (not in the default chain; `--recipes` adds it): soft-vbd with a coarse stage five
+#   times less damped and up to 300 frames long (at least 240): flared skirts that were still
+#   creeping inward when the other recipes stopped hang closer to the body, as GCD's do (a
+#   gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage; GCD's own sim 5.2 cm);
+#   about three times soft-vbd's time.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -201,7 +202,9 @@ SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD}
-DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "hang-vbd")
+# hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
+# run 0.5-4.9 cm closer to the body but none under the gate (docs/benchmarks.md), at 3-6 min each
+DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
 # attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
