@@ -191,7 +191,8 @@ def test_pants_use_the_legs_apart_body(gcd_spec_files, garmentcode_assets):
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("recipe", ["staged", "snap", "coarse-vbd", "limited-vbd", "soft-vbd"])
+@pytest.mark.parametrize("recipe", ["staged", "snap", "coarse-vbd", "limited-vbd", "soft-vbd",
+                                    "hang-vbd"])
 def test_fidelity_to_gcd_sims(gcd_sample_dirs, garmentcode_assets, recipe):
     """Drape GCD's own box meshes on their bodies with each recipe; compare with GCD's sims
     (docs/benchmarks.md has the table). Bounds sit just above the Chamfer measured, so a
@@ -200,7 +201,10 @@ def test_fidelity_to_gcd_sims(gcd_sample_dirs, garmentcode_assets, recipe):
     coarse-vbd is as close or closer on all five (0.43-0.83 cm on the pants, 1.64 and 3.22 cm
     on the dresses, draped on their reposed bodies). With strain limiting (limited-vbd) the
     pants stay as close (0.49-0.88 cm) though two of them then miss the stretch gate; soft-vbd
-    brings the dresses closer (1.53 and 2.84 cm)."""
+    brings the dresses closer (1.53 and 2.84 cm), and hang-vbd (its coarse stage run on until
+    the skirts have folded in) brings the gored dress to 1.21 cm (1.53 on the tiered one): every
+    sample within 2 cm with the best recipe. hang-vbd runs on the dresses only (6-8 min each;
+    the pants never reach it in the default chain)."""
     bound = {"staged": {"rand_2CU0AIB2VI": 0.7, "rand_0YN1FIW5GU": 1.0, "rand_3MX8P0MTR6": 1.6,
                         "rand_0AAY3NQH8J": 16.0, "rand_ZQFHURJ27G": 5.0},
              "snap": {"rand_2CU0AIB2VI": 1.0, "rand_0YN1FIW5GU": 2.0, "rand_3MX8P0MTR6": 3.0,
@@ -213,7 +217,8 @@ def test_fidelity_to_gcd_sims(gcd_sample_dirs, garmentcode_assets, recipe):
                              "rand_ZQFHURJ27G": 1.9},
              "soft-vbd": {"rand_2CU0AIB2VI": 0.6, "rand_0YN1FIW5GU": 1.0,
                           "rand_3MX8P0MTR6": 1.0, "rand_0AAY3NQH8J": 3.1,
-                          "rand_ZQFHURJ27G": 1.8}}[recipe]
+                          "rand_ZQFHURJ27G": 1.8},
+             "hang-vbd": {"rand_0AAY3NQH8J": 1.5, "rand_ZQFHURJ27G": 1.8}}[recipe]
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import fidelity
     from gcdts.drape.newton_solver import NewtonConfig
@@ -221,6 +226,8 @@ def test_fidelity_to_gcd_sims(gcd_sample_dirs, garmentcode_assets, recipe):
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_sample_body
     for d in gcd_sample_dirs:
+        if d.name not in bound:
+            continue
         s = read_sample(d)
         # the dresses' folders hold the _apart mesh of their _straight body: reposed
         body, _ = read_sample_body(d, s.measurements, [garmentcode_assets / "bodies"])
