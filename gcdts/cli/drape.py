@@ -147,7 +147,8 @@ def solver_options(command):
                               "limited-vbd: the same with strain limiting; staged: staged "
                               "sewing, Style3D; soft-vbd: VBD on a 2 cm mesh, softer bending; "
                               "snap: seams closed at once; hang-vbd: soft-vbd with a longer, "
-                              "less damped coarse stage). Default: all six in that order."),
+                              "less damped coarse stage). Default: the first five in that order "
+                              "(hang-vbd is tried only when named)."),
             click.option("--fallback/--no-fallback", default=True, show_default=True,
                          help="When a drape misses a gate, try the next recipe; with "
                               "--no-fallback only the first recipe is tried.")]):

@@ -147,8 +147,9 @@ def drape_task(payload: dict) -> dict:
     body, body_id, body_note = resolve_body(job, pattern, payload.get("body", "auto"),
                                             payload.get("body_dirs", []))
     body_path = body.path
-    # a reposed body is written as a mesh; a body read as it is, copied
-    body_obj = body if "reposed" in body_note else body_path
+    # a body made here (reposed: named for the pose asked for, not its file) is written as a
+    # mesh; a body read as it is, copied
+    body_obj = body if body.name != body_path.stem else body_path
     # The spec's measurements describe its own body (auto); a body given by --body may not
     # match them, so its waist is estimated from the mesh instead.
     meas = read_measurements(job.measurements) if job.measurements else {}

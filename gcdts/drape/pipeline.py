@@ -203,7 +203,8 @@ HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD}
 # hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
-# run 0.5-4.9 cm closer to the body but none under the gate (docs/benchmarks.md), at 3-6 min each
+# run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
+# (docs/benchmarks.md), at 4-10 min each
 DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd

@@ -152,4 +152,3 @@ def read_sample_body(folder: str | os.PathLike, measurements: dict,
     body = Body(moved, raw.faces, path, shift, raw.uv, raw.face_uv, name)
     return body, (f"body {name} not found; {path.name} reposed {have} → {want} with "
                   f"{pair[0].stem} → {pair[1].stem}")
-
