@@ -52,9 +52,24 @@ def read_body(path: str | os.PathLike, *, y_shift: bool = True) -> Body:
     path = Path(path)
     mesh = read_obj(path)
     v = mesh.vertices * 100.0
-    shift = max(0.0, -float(v[:, 1].min())) if y_shift else 0.0
+    shift = _y_shift(v) if y_shift else 0.0
     v[:, 1] += shift
     return Body(v, mesh.faces, path, shift, mesh.uv, mesh.face_uv, path.stem)
+
+
+def _y_shift(v: np.ndarray) -> float:
+    """cm added to y so the body stands on y = 0 (GCD_FORMAT §2.5)."""
+    return max(0.0, -float(v[:, 1].min()))
+
+
+def _in_body_dirs(name: str, body_dirs) -> Path | None:
+    """``<name>.obj`` in the first of ``body_dirs`` that holds it (a folder of meshes, or a GCD
+    body-shape set with ``meshes/``)."""
+    for d in map(Path, body_dirs):
+        for c in (d / f"{name}.obj", d / "meshes" / f"{name}.obj"):
+            if c.is_file():
+                return c
+    return None
 
 
 def body_name_of(measurements: dict) -> str:
@@ -73,13 +88,11 @@ def find_body_mesh(folder: Path, measurements: dict,
     Returns (path or None, a note saying what was found, e.g. a substitution).
     """
     name = body_name_of(measurements)
-    candidates = [folder / f"{name}.obj"]
-    for d in body_dirs:
-        d = Path(d)
-        candidates += [d / f"{name}.obj", d / "meshes" / f"{name}.obj"]
-    for c in candidates:
-        if c.is_file():
-            return c, f"body {name}"
+    found = folder / f"{name}.obj"
+    if not found.is_file():
+        found = _in_body_dirs(name, body_dirs)
+    if found is not None:
+        return found, f"body {name}"
     # GCD redistributions sometimes hold the _apart mesh of a _straight body (same shape id).
     shape_id = name.rsplit("_", 1)[0]
     others = sorted(folder.glob(f"{shape_id}_*.obj"))
@@ -93,19 +106,12 @@ def find_body_mesh(folder: Path, measurements: dict,
 POSE_TEMPLATES = {"straight": "mean_all", "apart": "mean_all_apart"}
 
 
-def _template_pair(dirs, have: str, want: str):
-    found = {}
-    for pose in (have, want):
-        name = POSE_TEMPLATES.get(pose)
-        if name is None:
-            return None
-        for d in map(Path, dirs):
-            for c in (d / f"{name}.obj", d / "meshes" / f"{name}.obj"):
-                if c.is_file():
-                    found.setdefault(pose, c)
-        if pose not in found:
-            return None
-    return found[have], found[want]
+def _template_pair(dirs, have: str, want: str) -> tuple[Path, Path] | None:
+    """The template bodies in poses ``have`` and ``want`` found in ``dirs``, else None."""
+    if have not in POSE_TEMPLATES or want not in POSE_TEMPLATES:
+        return None
+    pair = tuple(_in_body_dirs(POSE_TEMPLATES[pose], dirs) for pose in (have, want))
+    return None if None in pair else pair
 
 
 def repose(vertices: np.ndarray, faces: np.ndarray, template_from: Body,
@@ -134,10 +140,11 @@ def read_sample_body(folder: str | os.PathLike, measurements: dict,
     path, note = find_body_mesh(folder, measurements, dirs)
     if path is None:
         return None, note
-    if "not found; using" not in note:
+    name = body_name_of(measurements)
+    if path.stem == name:
         return read_body(path), note
-    want = body_name_of(measurements).rsplit("_", 1)[-1]
-    have = path.stem.rsplit("_", 1)[-1]
+    # another pose of the same body shape stands in (find_body_mesh's substitution)
+    have, want = path.stem.rsplit("_", 1)[-1], name.rsplit("_", 1)[-1]
     pair = _template_pair(dirs, have, want)
     if pair is None:
         return read_body(path), note
@@ -146,9 +153,8 @@ def read_sample_body(folder: str | os.PathLike, measurements: dict,
     moved = repose(raw.vertices, raw.faces, src, dst)
     if moved is None:
         return read_body(path), note + " (not reposed: its mesh is not the template's topology)"
-    shift = max(0.0, -float(moved[:, 1].min()))
+    shift = _y_shift(moved)
     moved[:, 1] += shift
-    name = body_name_of(measurements)
     body = Body(moved, raw.faces, path, shift, raw.uv, raw.face_uv, name)
     return body, (f"body {name} not found; {path.name} reposed {have} → {want} with "
                   f"{pair[0].stem} → {pair[1].stem}")
