@@ -1,37 +1,136 @@
-"""The ``reweaver`` command line."""
+"""The ``reweaver`` command line. torch is imported inside the commands, so ``--help`` is fast."""
 
 from __future__ import annotations
+
+import json
+import logging
+import sys
 
 import click
 
 from reweaver import __version__
 
 
+def _logging(verbose: int, quiet: bool) -> None:
+    level = logging.WARNING if quiet else (logging.DEBUG if verbose > 1 else logging.INFO)
+    logging.basicConfig(level=level, format="%(levelname)s %(name)s: %(message)s", force=True)
+
+
+def _fail(exc: Exception) -> None:
+    click.echo(f"error: {exc}", err=True)
+    sys.exit(1)
+
+
 @click.group(context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="reweaver")
-def main():
-    """reweaver: train, evaluate and run the ReWeaver model on GCD-TS datasets.
+@click.option("-v", "--verbose", count=True, help="More log output (-vv: debug).")
+@click.option("-q", "--quiet", is_flag=True, help="Warnings and errors only.")
+def main(verbose, quiet):
+    """reweaver: train, evaluate and run the ReWeaver model on GCD-TS datasets."""
+    _logging(verbose, quiet)
 
-    Model, training and evaluation commands arrive with their issues; `check-dataset` reads a
-    dataset the way training will.
-    """
+
+def _config(preset_name: str, overrides: tuple[str, ...]):
+    from reweaver.config import preset
+    return preset(preset_name).with_overrides(list(overrides))
+
+
+@main.command("info")
+@click.option("--preset", "preset_name", default="cpu-small", show_default=True,
+              type=click.Choice(["paper", "cpu-small", "tiny"]))
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a config value (e.g. model.decoder.layers=4); repeatable.")
+@click.option("--checkpoint", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="Describe the model a checkpoint holds instead of a preset.")
+@click.option("--json", "as_json", is_flag=True, help="Print JSON.")
+def info_cmd(preset_name, overrides, checkpoint, as_json):
+    """Parameters per module (encoder / 3D / 2D, as the paper splits them) and the config."""
+    import torch
+
+    from reweaver.models.reweaver import build_model, count_parameters
+    try:
+        if checkpoint:
+            from reweaver.checkpoint import load_checkpoint
+            cfg = load_checkpoint(checkpoint)["config_obj"]
+        else:
+            cfg = _config(preset_name, overrides)
+    except Exception as exc:                      # noqa: BLE001
+        _fail(exc)
+    with torch.device("meta"):                    # no memory for the paper's 447M weights
+        model = build_model(cfg.model)
+    counts = count_parameters(model)
+    if as_json:
+        click.echo(json.dumps({"preset": cfg.preset, "parameters": counts,
+                               "config": cfg.to_dict()}, indent=1))
+        return
+    click.echo(f"preset {cfg.preset}")
+    paper = {"encoder": 65e6, "3d": 263e6, "2d": 120e6, "total": 447e6}
+    for k, v in counts.items():
+        ref = f"   (paper {paper[k] / 1e6:.0f}M)" if cfg.preset == "paper" else ""
+        click.echo(f"  {k:8s} {v / 1e6:9.2f}M{ref}")
+    click.echo(json.dumps(cfg.to_dict(), indent=1))
+
+
+@main.command("train")
+@click.option("--data", required=True, type=click.Path(exists=True, file_okay=False),
+              help="A GCD-TS dataset (gcdts render + gcdts annotate).")
+@click.option("--preset", "preset_name", default="cpu-small", show_default=True,
+              type=click.Choice(["paper", "cpu-small", "tiny"]))
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override a config value (e.g. optim.batch_size=4); repeatable.")
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Run folder: checkpoints, train_log.csv, val_log.csv.")
+@click.option("--epochs", type=int, default=None, help="Epochs [default: the preset's].")
+@click.option("--steps", type=int, default=None, help="A step budget instead of epochs.")
+@click.option("--resume", is_flag=True, help="Continue OUT/last.pt exactly where it stopped.")
+@click.option("--device", default="auto", show_default=True, help="auto, cpu or cuda.")
+@click.option("--init-encoder", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="A local DINOv2 ViT/14-reg4 checkpoint (official key names) for the encoder.")
+@click.option("--checkpoint-every", type=int, default=200, show_default=True,
+              help="Write OUT/last.pt every N steps (and at each epoch end).")
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--threads", type=int, default=None, help="torch CPU threads.")
+@click.option("--no-progress", is_flag=True, help="No progress bar.")
+def train_cmd(data, preset_name, overrides, out, epochs, steps, resume, device, init_encoder,
+              checkpoint_every, seed, threads, no_progress):
+    """Train ReWeaver on DATA's train split (validation loss on its val split every epoch).
+
+    Runs under `torchrun --nproc-per-node N` as well: DDP with gloo on CPU, NCCL on GPU;
+    optim.batch_size is per process."""
+    from reweaver.errors import ReweaverError
+    from reweaver.train import TrainOptions, train
+    try:
+        cfg = _config(preset_name, overrides)
+        result = train(cfg, TrainOptions(data=data, out=out, epochs=epochs, steps=steps,
+                                         resume=resume, device=device, init_encoder=init_encoder,
+                                         checkpoint_every=checkpoint_every, seed=seed,
+                                         threads=threads, progress=not no_progress))
+    except (ReweaverError, ValueError) as exc:
+        _fail(exc)
+    final = result["final"]
+    val = result["val"]
+    click.echo(f"{result['steps']} steps, {result['epochs']} epochs; last train loss "
+               f"{final.get('loss', float('nan')):.4g}"
+               + (f", val loss {val['loss']:.4g}" if val else "") + f" → {out}")
 
 
 @main.command("check-dataset")
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False))
-def check_dataset(dataset):
-    """Open DATASET as training would: check its format version and count samples per split."""
-    import json
-    import sys
-    from pathlib import Path
-
-    from gcdts.dataset import DatasetError, read_dataset_json
+@click.option("--preset", "preset_name", default="cpu-small", show_default=True,
+              type=click.Choice(["paper", "cpu-small", "tiny"]))
+def check_dataset(dataset, preset_name):
+    """Open DATASET as training would: format version, usable samples per split, and every
+    skipped sample with its reason."""
+    from reweaver.config import preset
+    from reweaver.data.dataset import limits_of
+    from reweaver.data.reader import index_dataset
+    from reweaver.errors import ReweaverError
     try:
-        info = read_dataset_json(dataset)
-    except DatasetError as exc:
-        click.echo(f"error: {exc}", err=True)
-        sys.exit(1)
-    splits_path = Path(dataset) / "splits.json"
-    splits = json.loads(splits_path.read_text()) if splits_path.is_file() else {}
-    click.echo(f"format {info['format_version']} ({info.get('generator')}); "
-               + ", ".join(f"{k}: {len(v)}" for k, v in splits.items()))
+        limits = limits_of(preset(preset_name))
+        for split in ("train", "val", "test"):
+            idx = index_dataset(dataset, split, limits)
+            click.echo(idx.summary())
+            for sid, reason in idx.skipped.items():
+                click.echo(f"  skip {sid}: {reason}")
+    except ReweaverError as exc:
+        _fail(exc)

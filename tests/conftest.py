@@ -57,3 +57,39 @@ def pytest_collection_modifyitems(config, items):
     for item in items:
         if "blender" in item.keywords:
             item.add_marker(skip)
+
+
+# ----------------------------------------------------------------------------- reweaver datasets
+
+def _write_stats(root: Path) -> None:
+    """stats.json over every view of a mock-rendered dataset (the mock renderer writes none)."""
+    import json
+
+    import numpy as np
+    from PIL import Image
+    s, sq, n = np.zeros(3), np.zeros(3), 0
+    for png in sorted(root.glob("samples/*/views/*.png")):
+        if png.name.endswith("_panels.png"):
+            continue
+        a = np.asarray(Image.open(png).convert("RGB"), dtype=np.float64) / 255.0
+        s += a.reshape(-1, 3).sum(0)
+        sq += (a.reshape(-1, 3) ** 2).sum(0)
+        n += a.shape[0] * a.shape[1]
+    mean = s / n
+    std = np.sqrt(np.maximum(sq / n - mean ** 2, 1e-12))
+    (root / "stats.json").write_text(json.dumps({"computed_over": "all", "mean": mean.tolist(),
+                                                 "std": std.tolist()}))
+
+
+@pytest.fixture(scope="session")
+def tiny_dataset(tmp_path_factory, gcd_sample_dirs) -> Path:
+    """The five GCD samples mock-rendered at 56² (numpy renderer, no Blender) and annotated:
+    a complete GCD-TS dataset in seconds, for the reader and training tests."""
+    from gcdts.annotate.batch import Settings, annotate_dataset
+    from gcdts.testing.fake_render import fake_rendered_dataset
+    root = tmp_path_factory.mktemp("reweaver") / "ds"
+    fake_rendered_dataset(gcd_sample_dirs, root, size=56)
+    summary, _ = annotate_dataset(root, Settings(seed=0))
+    assert not summary.failed, summary.failed
+    _write_stats(root)
+    return root
