@@ -215,7 +215,7 @@ def _check_finite(terms: dict, step: int, ids: list[str], d: Dist, device) -> No
     if d.world > 1:
         dist.all_reduce(bad)
     if bad.item() > 0:
-        vals = ", ".join(f"{k}={float(v):.4g}" for k, v in terms.items())
+        vals = ", ".join(f"{k}={float(v.detach()):.4g}" for k, v in terms.items())
         raise NonFiniteLossError(f"non-finite loss at step {step}: {vals}; samples "
                                  f"{', '.join(ids)}")
 

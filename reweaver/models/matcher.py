@@ -91,7 +91,9 @@ class HungarianMatcher(nn.Module):
         costs = self.cost_matrices(outputs, targets)
         result = {}
         for kind, mask_key in (("curves", "curve_mask"), ("patches", "patch_mask")):
-            cost = costs[kind].cpu()
+            # non-finite predictions still get a matching, so the loss (NaN) is what reports
+            # them, with the step and the samples (train.py)
+            cost = torch.nan_to_num(costs[kind].cpu(), nan=1e12, posinf=1e12, neginf=-1e12)
             counts = targets[mask_key].sum(1).tolist()
             pairs = []
             for b, n in enumerate(counts):
