@@ -12,26 +12,35 @@ accepts. What each part comes from:
   cubic Bézier (4) whose symmetric max deviation (Hausdorff, cm) from the edge's points is
   within ``tolerance`` (default 0.2 cm, about GCD's meshing accuracy); when none is, the best
   one. Deviations are measured on the curve as gcdts itself samples it from the encoding.
-- **Placement.** Weighted Kabsch fit (proper rotation, no scaling) of the panel's 2D edge points
-  (z = 0, cm) to the 3D curve points of each edge's curve (world cm), both resampled to 50
-  points by arc length. Each edge's direction along its curve comes from the loop: consecutive
-  edges meet, so their curves share an end (a two-state dynamic programme over the loop); the
-  loop's two consistent choices (all directions vs all flipped: tied for 2-edge panels) are
-  decided by the fit residual. Patch points are not fitted (they have no 2D correspondence);
-  with ``clearance`` the panel is moved along its outward normal until the 98th-percentile of its
-  3D targets (curve and patch points) lies ``clearance`` cm behind its plane, so flat panels do
-  not cut through the body they wrapped (GarmentCode's placements also sit outside the body).
+- **Placement.** A rigid fit (proper rotation, no scaling) of the panel's 2D edge points (z = 0,
+  cm) to the 3D curve points of each edge's curve (world cm: unit ball × scale + center, × 100),
+  both resampled to 50 points by arc length, weighted by edge length. Each edge's direction along
+  its curve comes from the loop: consecutive edges meet, so their curves share an end (a
+  two-state dynamic programme over the loop); the loop's two consistent choices (all directions
+  vs all flipped: tied for 2-edge panels) are decided by the fit residual. The panel's plane
+  faces the *vector area* of its 3D boundary loop (the mean normal of the draped patch,
+  oriented by the loop's traversal), so ``R·[0, 0, sign(area)]`` is that direction; the in-plane
+  rotation and the translation are a 2D Procrustes fit of the targets projected on that plane
+  (an unconstrained 3D Kabsch fit of a flat panel to a strongly curved one tilted GCD's
+  circle-skirt tiers by 90–125° and turned their right side in). Patch points are not fitted
+  (they have no 2D correspondence); with ``clearance`` the panel is moved along its outward
+  normal until the 98th percentile of its 3D targets (curve and patch points) lies
+  ``clearance`` cm behind its plane, so flat panels do not cut through the body they wrapped
+  (GarmentCode's own placements sit outside the body).
 - **Winding.** Outward normal ``R·[0, 0, sign(area)]`` must face away from the body. A panel is
-  turned over by reversing its loop (same shape and placement: mirroring would only flip the
-  fit too). Evidence: (a) the normal vs the horizontal direction from the garment's vertical axis
-  to the panel (weight |cos|); (b) seams: the patch points near a seam show whether the two
-  panels continue each other (a plain seam: default stitch wanted) or lie folded on each other
-  (``right_wrong`` wanted), weight ``SEAM_WEIGHT``·|cos| — sleeves and cuffs, nearly parallel to
-  the axis, take their side from the bodice through the armhole. Decisions are made strongest
-  evidence first (a maximum spanning tree from a "ground" node).
+  turned over by reversing its loop (same shape and placement; mirroring x would flip the fit
+  with it and change nothing). Evidence: (a) the normal vs the horizontal direction from the
+  garment's vertical axis (through ``center``) to the panel's patch centroid (weight |cos|);
+  (b) seams: the patch points near a seam show whether the two panels continue each other (a
+  plain seam: default stitch wanted) or lie folded on each other (``right_wrong`` wanted),
+  weight ``SEAM_WEIGHT``·|cos| — sleeves and cuffs, nearly parallel to the axis, take their side
+  from the bodice through the armhole. Decisions are made strongest evidence first (a maximum
+  spanning tree from a "ground" node).
 - **Stitches.** Edges grouped by curve: two edges → one stitch (one panel: a dart), the pairing
   from the final edge directions along the curve: opposite → default (t ↔ 1 − t), same →
   ``right_wrong`` (t ↔ t); side a runs along the curve. One edge → no stitch. More → a warning.
+  The pairing always matches the 3D geometry; reversing a loop flips the flag of each of its
+  stitches (it changes which side of the fabric faces out, not which points meet).
 
 The spec carries a ``reweaver_export`` block (tolerance, per-panel residuals, fit kinds,
 reversal and the source edge of every exported edge); GarmentCode and gcdts ignore it.
@@ -69,20 +78,6 @@ def _resample(poly: np.ndarray, m: int) -> np.ndarray:
     return np.stack([np.interp(s, cum, poly[:, i]) for i in range(poly.shape[1])], axis=1)
 
 
-def _kabsch(src2: np.ndarray, dst3: np.ndarray, w: np.ndarray):
-    """Weighted rigid fit ``dst ≈ R·[x, y, 0] + t`` → (R [3, 3] proper, t [3], weighted rms)."""
-    src = np.concatenate([src2, np.zeros((len(src2), 1))], axis=1)
-    w = w / w.sum()
-    cs, cd = w @ src, w @ dst3
-    h = (src - cs).T @ ((dst3 - cd) * w[:, None])
-    u, _, vt = np.linalg.svd(h)
-    d = np.sign(np.linalg.det(vt.T @ u.T)) or 1.0
-    r = vt.T @ np.diag([1.0, 1.0, d]) @ u.T
-    t = cd - r @ cs
-    res = np.linalg.norm(src @ r.T + t - dst3, axis=1)
-    return r, t, float(np.sqrt(w @ res ** 2))
-
-
 def euler_xyz_deg(r: np.ndarray) -> np.ndarray:
     """Rotation matrix → GarmentCode Euler angles [ax, ay, az] (degrees) with R = Rz·Ry·Rx
     (``gcdts.pattern.placement.rotation_matrix``). At gimbal lock (ay = ±90°) az is set to 0."""
@@ -115,28 +110,47 @@ def _bernstein(deg: int, t: np.ndarray) -> np.ndarray:
     return np.stack([comb(deg, i) * t ** i * (1 - t) ** (deg - i) for i in range(deg + 1)], 1)
 
 
-def _fit_bezier(pts: np.ndarray, deg: int, iters: int = 40) -> np.ndarray:
-    """Least-squares Bézier of degree ``deg`` with fixed endpoints pts[0], pts[-1], with Newton
-    re-parameterisation → control points [deg + 1, 2]."""
+def _project(ctrl: np.ndarray, pts: np.ndarray, t: np.ndarray | None = None, steps: int = 4):
+    """Bézier ``ctrl`` [d + 1, 2], points [n, 2] → parameters [n] of their closest curve points
+    (from ``t``, else a 201-sample search, then Newton steps) and those curve points [n, 2]."""
+    deg = len(ctrl) - 1
+    if t is None:
+        grid = np.linspace(0.0, 1.0, 201)
+        dense = _bernstein(deg, grid) @ ctrl
+        t = grid[np.argmin(np.linalg.norm(pts[:, None] - dense[None], axis=2), axis=1)]
+    for _ in range(steps):
+        c = _bernstein(deg, t) @ ctrl
+        d1 = deg * _bernstein(deg - 1, t) @ np.diff(ctrl, axis=0)
+        d2 = (deg * (deg - 1) * _bernstein(deg - 2, t) @ np.diff(ctrl, 2, axis=0)
+              if deg > 1 else np.zeros_like(c))
+        diff = c - pts
+        den = np.sum(d1 * d1, axis=1) + np.sum(diff * d2, axis=1)
+        ok = den > 1e-12
+        t = np.clip(t - np.where(ok, np.sum(diff * d1, axis=1) / np.where(ok, den, 1.0), 0.0),
+                    0.0, 1.0)
+    return t, _bernstein(deg, t) @ ctrl
+
+
+def _fit_bezier(pts: np.ndarray, deg: int, iters: int = 10) -> np.ndarray:
+    """Bézier of degree ``deg`` with fixed endpoints pts[0], pts[-1] fitted to the points →
+    control points [deg + 1, 2]: least squares with alternating re-parameterisation, then
+    Levenberg–Marquardt on the orthogonal distances (the alternation alone
+    converges slowly along the curve's tangent: up to 0.1 cm off on GCD's quadratics)."""
+    from scipy.optimize import least_squares
     d = np.concatenate([[0.0], np.cumsum(np.linalg.norm(np.diff(pts, axis=0), axis=1))])
     t = d / d[-1]
     s, e = pts[0], pts[-1]
     for _ in range(iters):
         b = _bernstein(deg, t)
-        rhs = pts - b[:, :1] * s - b[:, -1:] * e
-        inner = np.linalg.lstsq(b[:, 1:-1], rhs, rcond=None)[0]
-        ctrl = np.vstack([s, inner, e])
-        c = b @ ctrl
-        d1 = deg * _bernstein(deg - 1, t) @ np.diff(ctrl, axis=0)
-        d2 = (deg * (deg - 1) * _bernstein(deg - 2, t) @ np.diff(ctrl, 2, axis=0)
-              if deg > 1 else np.zeros_like(c))
-        diff = c - pts
-        num = np.sum(diff * d1, axis=1)
-        den = np.sum(d1 * d1, axis=1) + np.sum(diff * d2, axis=1)
-        step = np.where(den > 1e-12, num / np.where(den > 1e-12, den, 1.0), 0.0)
-        t = np.clip(t - step, 0.0, 1.0)
+        inner = np.linalg.lstsq(b[:, 1:-1], pts - b[:, :1] * s - b[:, -1:] * e, rcond=None)[0]
+        t, _ = _project(np.vstack([s, inner, e]), pts, t, steps=1)
         t[0], t[-1] = 0.0, 1.0
-    return ctrl
+    if 2 * len(pts) >= inner.size:
+        def res(x):
+            return (_project(np.vstack([s, x.reshape(-1, 2), e]), pts)[1] - pts).ravel()
+        inner = least_squares(res, inner.ravel(), method="lm", xtol=1e-10, ftol=1e-12,
+                              max_nfev=400).x.reshape(-1, 2)
+    return np.vstack([s, inner, e])
 
 
 def _fit_circle(pts: np.ndarray):
@@ -206,43 +220,69 @@ def fit_edge(pts: np.ndarray, tolerance: float = DEFAULT_TOLERANCE_CM):
 
 # --------------------------------------------------------------------------- placement
 
+def _gap(ends: list, k: int, ok: int, ol: int) -> float:
+    """3D distance between edge k's end and edge k+1's start for directions ok, ol (±1 along
+    their curves; 0 where an edge has no curve)."""
+    a, b = ends[k], ends[(k + 1) % len(ends)]
+    if a is None or b is None:
+        return 0.0
+    return float(np.linalg.norm((a[1] if ok > 0 else a[0]) - (b[0] if ol > 0 else b[1])))
+
+
+def _loop_cost(ends: list, o) -> float:
+    return sum(_gap(ends, k, o[k], o[(k + 1) % len(ends)]) for k in range(len(ends)))
+
+
 def _orient_by_corners(ends: list):
     """Per edge (start, end) of its 3D curve or None → directions [E] (+1 along the curve, −1
-    against) minimising the loop's joint gaps (cyclic two-state DP), and that cost."""
-    n = len(ends)
-
-    def tip(k, o, which):        # which 0: start of the edge, 1: end
-        if ends[k] is None:
-            return None
-        return ends[k][which if o > 0 else 1 - which]
-
-    def gap(k, ok, ol):
-        a, b = tip(k, ok, 1), tip((k + 1) % n, ol, 0)
-        return 0.0 if a is None or b is None else float(np.linalg.norm(a - b))
-
+    against) minimising the loop's joint gaps (cyclic two-state Viterbi), and that cost."""
     best = (np.inf, None)
     for o0 in (1, -1):
-        cost = {o0: 0.0}
-        back = []
-        for k in range(n - 1):
-            new, arg = {}, {}
-            for ol in (1, -1):
-                cands = [(cost[ok] + gap(k, ok, ol), ok) for ok in cost]
-                new[ol], arg[ol] = min(cands)
-            cost, back = new, back + [arg]
-        for ol in cost:
-            total = cost[ol] + gap(n - 1, ol, o0)
+        paths = {o0: (0.0, [o0])}
+        for k in range(1, len(ends)):
+            paths = {ol: min(((c + _gap(ends, k - 1, path[-1], ol), path + [ol])
+                              for c, path in paths.values()), key=lambda x: x[0])
+                     for ol in (1, -1)}
+        for c, path in paths.values():
+            total = c + _gap(ends, len(ends) - 1, path[-1], o0)
             if total < best[0]:
-                seq = [ol]
-                for arg in reversed(back):
-                    seq.append(arg[seq[-1]])
-                best = (total, np.array(seq[::-1]))
+                best = (total, np.array(path))
     return best[1], best[0]
 
 
-def _place_panel(pts2: list, curves3: list):
-    """Rigid fit of one panel: ``pts2`` its edges [n_k, 2] cm, ``curves3`` each edge's 3D curve
-    [m, 3] world cm or None → (R, t, rms cm, directions [E])."""
+def _fit_facing(src2: np.ndarray, dst3: np.ndarray, w: np.ndarray, normal: np.ndarray):
+    """Rigid fit ``dst ≈ R·[x, y, 0] + t`` with the panel's +z fixed to ``normal`` (unit): the
+    in-plane rotation is a 2D Procrustes fit to the targets projected on the plane
+    → (R [3, 3], t [3], weighted rms of the full 3D residual)."""
+    w = w / w.sum()
+    f1 = np.cross(normal, np.eye(3)[int(np.argmin(np.abs(normal)))])
+    f1 /= np.linalg.norm(f1)
+    f2 = np.cross(normal, f1)
+    cs, cd = w @ src2, w @ dst3
+    p = src2 - cs
+    q = (dst3 - cd) @ np.stack([f1, f2], axis=1)
+    th = np.arctan2(w @ (q[:, 1] * p[:, 0] - q[:, 0] * p[:, 1]), w @ np.sum(q * p, axis=1))
+    c, s = np.cos(th), np.sin(th)
+    r = np.stack([f1, f2, normal], axis=1) @ np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+    t = cd - r[:, :2] @ cs
+    res = np.linalg.norm(src2 @ r[:, :2].T + t - dst3, axis=1)
+    return r, t, float(np.sqrt(w @ res ** 2))
+
+
+def _vector_area(loop: np.ndarray) -> np.ndarray:
+    """½ Σ xᵢ × xᵢ₊₁ of a closed 3D polyline [n, 3]: the integral of the normal over any surface
+    it bounds, oriented by the traversal (right-hand rule)."""
+    x = loop - loop.mean(axis=0)
+    return 0.5 * np.cross(x, np.roll(x, -1, axis=0)).sum(axis=0)
+
+
+def _place_panel(pts2: list, curves3: list, area_sign: float):
+    """Rigid placement of one panel: ``pts2`` its edges [n_k, 2] cm, ``curves3`` each edge's 3D
+    curve [m, 3] world cm or None → (R, t, rms cm, directions [E] ±1 along the curves).
+
+    The panel faces the vector area of its 3D boundary loop (its draped patch's mean normal,
+    oriented by the loop), so ``R·[0, 0, sign(area)]`` is that direction; for a degenerate 3D
+    loop (zero vector area), the normal of the targets' best plane."""
     ends = [None if c is None else (c[0], c[-1]) for c in curves3]
     o_dp, cost = _orient_by_corners(ends)
     have = [k for k, c in enumerate(curves3) if c is not None]
@@ -251,25 +291,17 @@ def _place_panel(pts2: list, curves3: list):
                                             1e-6) / N_CORR) for k in have])
     best = None
     for o in (o_dp, -o_dp):
-        dst = np.concatenate([_resample(curves3[k] if o[k] > 0 else curves3[k][::-1], N_CORR)
-                              for k in have])
-        r, t, rms = _kabsch(src, dst, w)
+        dirs = [_resample(curves3[k] if o[k] > 0 else curves3[k][::-1], N_CORR) for k in have]
+        dst = np.concatenate(dirs)
+        va = _vector_area(np.concatenate([d[:-1] for d in dirs]))
+        if np.linalg.norm(va) < 1e-6 * max(1.0, float(np.sum(w))) ** 2:   # degenerate 3D loop
+            va = np.linalg.svd(dst - dst.mean(axis=0))[2][2]                # its plane's normal
+        r, t, rms = _fit_facing(src, dst, w, area_sign * va / np.linalg.norm(va))
         corner = cost if o is o_dp else _loop_cost(ends, o)
         score = corner / len(pts2) + rms
         if best is None or score < best[0]:
             best = (score, r, t, rms, o)
     return best[1], best[2], best[3], best[4]
-
-
-def _loop_cost(ends, o) -> float:
-    n = len(ends)
-    tot = 0.0
-    for k in range(n):
-        a, b = ends[k], ends[(k + 1) % n]
-        if a is not None and b is not None:
-            tot += float(np.linalg.norm((a[1] if o[k] > 0 else a[0])
-                                        - (b[0] if o[(k + 1) % n] > 0 else b[1])))
-    return tot
 
 
 def _seam_side(patch: np.ndarray, curve: np.ndarray, k: int = 20) -> np.ndarray | None:
@@ -320,51 +352,84 @@ def _decide_flips(normals, centres, seams) -> np.ndarray:
 
 # --------------------------------------------------------------------------- export
 
+def _read_panel(k: int, panel: Panel, where: str, n_curves: int):
+    """A Garment panel → (edges [n_k, 2] cm, curve per edge (−1: none), max joint gap cm,
+    sign of the loop's area), after the checks that name the panel."""
+    pts2 = [np.asarray(e, float) * panel.scale * 100.0 for e in panel.edges]
+    if len(pts2) < 2:
+        raise ReweaverError(f"{where}: a panel needs at least 2 edges, has {len(pts2)}")
+    if not all(np.all(np.isfinite(p)) and len(p) >= 2 for p in pts2) or \
+            not np.isfinite(panel.scale) or panel.scale <= 0:
+        raise ReweaverError(f"{where}: non-finite points, edges of < 2 points or a bad scale")
+    gaps = [float(np.linalg.norm(pts2[i][-1] - pts2[(i + 1) % len(pts2)][0]))
+            for i in range(len(pts2))]
+    if max(gaps) > MAX_JOINT_GAP_CM:
+        raise ReweaverError(f"{where}: edge loop does not close (gap {max(gaps):.3g} cm after "
+                            f"edge {int(np.argmax(gaps))})")
+    curve_of = [int(c) if 0 <= int(c) < n_curves else -1 for c in panel.curves]
+    if all(c < 0 for c in curve_of):
+        raise ReweaverError(f"{where}: no edge lies on a 3D curve; cannot place the panel")
+    sign = float(np.sign(_signed_area(np.concatenate([p[:-1] for p in pts2])))) or 1.0
+    return pts2, curve_of, max(gaps), sign
+
+
+def _outline_json(pts2: list, where: str, tolerance: float):
+    """Vertices at the joints and fitted edges → (vertices [E, 2], edge dicts, kinds, devs)."""
+    n_e = len(pts2)
+    verts = np.array([(pts2[i - 1][-1] + pts2[i][0]) / 2.0 for i in range(n_e)])
+    edges, kinds, devs = [], [], []
+    for i in range(n_e):
+        s, e = verts[i], verts[(i + 1) % n_e]
+        if np.linalg.norm(e - s) < 1e-4:
+            raise ReweaverError(f"{where}: edge {i} starts and ends at the same point "
+                                "(zero-length chord)")
+        kind, params, dev = fit_edge(np.vstack([s, pts2[i][1:-1], e]), tolerance)
+        edge: dict = {"endpoints": [i, (i + 1) % n_e]}
+        if kind == "circle":
+            edge["curvature"] = {"type": kind, "params": [float(params[0]), bool(params[1]),
+                                                          bool(params[2])]}
+        elif kind != "straight":
+            edge["curvature"] = {"type": kind, "params": [[float(a), float(b)] for a, b in params]}
+        edges.append(edge)
+        kinds.append(kind)
+        devs.append(dev)
+    return verts, edges, kinds, devs
+
+
 def garment_to_spec(garment: Garment, *, center, scale: float, name: str = "garment",
                     tolerance: float = DEFAULT_TOLERANCE_CM,
                     clearance: float | None = DEFAULT_CLEARANCE_CM,
-                    panel_names: list[str] | None = None) -> dict:
+                    panel_names: list[str] | None = None,
+                    edge_labels: dict | None = None) -> dict:
     """Export ``garment`` (unit-ball 3D frame given by ``center`` (3,) m and ``scale`` m) as a
-    GarmentCode specification dict (cm). ``tolerance``: max edge-fit deviation (cm) before a
-    more complex curve kind is tried; ``clearance``: cm the panels are pushed out beyond their
-    3D targets (None: keep the rigid fit's translation). Raises :class:`ReweaverError` naming
-    the panel for unusable input (< 2 edges, non-closing or degenerate loops)."""
+    GarmentCode specification dict (cm, degrees).
+
+    ``tolerance``: max edge-fit deviation (cm) before a more complex curve kind is tried;
+    ``clearance``: cm the panels are pushed out beyond their 3D targets (None: keep the rigid
+    fit's translation); ``panel_names``: default ``garment.meta["panel_names"]``, else
+    ``panel_<k>``; ``edge_labels``: optional {(panel k, edge i of the Garment): label}, e.g. a
+    ground truth's ``lower_interface`` (the waist ring gcdts drape attaches; none by default,
+    a prediction has no labels). Raises :class:`ReweaverError` naming the panel for unusable
+    input (< 2 edges, non-finite points, loops that do not close, zero-length edges, zero
+    area)."""
     center = np.asarray(center, float).reshape(3)
+    scale = float(np.asarray(scale, float).reshape(-1)[0])
     n_p = len(garment.panels)
     names = list(panel_names or garment.meta.get("panel_names") or
                  [f"panel_{k}" for k in range(n_p)])
     if len(names) != n_p or len(set(names)) != n_p:
         raise ReweaverError(f"need {n_p} distinct panel names, got {names}")
-    world = lambda x: (np.asarray(x, float) * scale + center) * 100.0      # noqa: E731
-    curves_cm = world(garment.curve_points)
-    patches_cm = world(garment.patch_points)
-    n_c = len(curves_cm)
-    loops, fits, gap_cm = [], [], []
+    curves_cm = (np.asarray(garment.curve_points, float) * scale + center) * 100.0
+    patches_cm = (np.asarray(garment.patch_points, float) * scale + center) * 100.0
+    loops, fits = [], []
     for k, panel in enumerate(garment.panels):
-        pts2 = [np.asarray(e, float) * panel.scale * 100.0 for e in panel.edges]
-        where = f"panel {k} ({names[k]})"
-        if len(pts2) < 2:
-            raise ReweaverError(f"{where}: a panel needs at least 2 edges, has {len(pts2)}")
-        if not all(np.all(np.isfinite(p)) and len(p) >= 2 for p in pts2) or \
-                not np.isfinite(panel.scale) or panel.scale <= 0:
-            raise ReweaverError(f"{where}: non-finite points, too few points or bad scale")
-        gaps = [np.linalg.norm(pts2[i][-1] - pts2[(i + 1) % len(pts2)][0]) for i in range(len(pts2))]
-        if max(gaps) > MAX_JOINT_GAP_CM:
-            raise ReweaverError(f"{where}: edge loop does not close (gap {max(gaps):.3g} cm after "
-                                f"edge {int(np.argmax(gaps))})")
-        curve_of = [int(c) if 0 <= int(c) < n_c else -1 for c in panel.curves]
-        curves3 = [None if c < 0 else curves_cm[c] for c in curve_of]
-        if all(c is None for c in curves3):
-            raise ReweaverError(f"{where}: no edge lies on a 3D curve; cannot place the panel")
-        r, t, rms, o = _place_panel(pts2, curves3)
+        pts2, curve_of, gap, sign = _read_panel(k, panel, f"panel {k} ({names[k]})",
+                                                len(curves_cm))
+        r, t, rms, o = _place_panel(pts2, [None if c < 0 else curves_cm[c] for c in curve_of],
+                                    sign)
         loops.append((pts2, curve_of))
-        gap_cm.append(max(gaps))
-        fits.append((r, t, rms, o, np.sign(_signed_area(np.concatenate([p[:-1] for p in pts2])))))
-    # winding: the outward normal must face away from the body
-    normals = np.array([f[0][:, 2] * (f[4] or 1.0) for f in fits])
-    centres = np.array([(p.mean(axis=0) if len(p) else np.concatenate(
-        [garment.curve_points[c] for c in loops[k][1] if c >= 0]).mean(axis=0))
-        for k, p in enumerate(np.asarray(garment.patch_points, float))])
+        fits.append(dict(r=r, t=t, rms=rms, dirs=o, normal=r[:, 2] * sign, gap=gap))
+    # edges by curve: seams between two panels give winding evidence, then the stitches
     by_curve: dict[int, list] = {}
     for k, (_, curve_of) in enumerate(loops):
         for i, c in enumerate(curve_of):
@@ -379,71 +444,62 @@ def garment_to_spec(garment: Garment, *, center, scale: float, name: str = "garm
             sp = _seam_side(patches_cm[p], curves_cm[c])
             sq = _seam_side(patches_cm[q], curves_cm[c])
             if sp is not None and sq is not None:
-                seams.append((p, q, int(fits[p][3][i]), int(fits[q][3][j]), float(sp @ sq)))
-    flips = _decide_flips(normals, centres, seams)
-    # outlines, fits and placement
-    panels_json, info, final_dir = {}, [], {}
+                seams.append((p, q, int(fits[p]["dirs"][i]), int(fits[q]["dirs"][j]),
+                              float(sp @ sq)))
+    centres = np.array([  # unit ball: the garment's vertical axis is x = z = 0
+        np.mean(pp, axis=0) if len(pp) else
+        np.concatenate([garment.curve_points[c] for c in loops[k][1] if c >= 0]).mean(axis=0)
+        for k, pp in enumerate(np.asarray(garment.patch_points, float))])
+    flips = _decide_flips(np.array([f["normal"] for f in fits]), centres, seams)
+    panels_json, info, new_index, final_dir = {}, [], {}, {}
     for k, (pts2, curve_of) in enumerate(loops):
-        r, t, rms, o, _ = fits[k]
-        n_e = len(pts2)
-        src = list(range(n_e))
-        if flips[k]:
-            src = [(n_e - 1 - i) for i in range(n_e)]
+        f = fits[k]
+        src = list(range(len(pts2)))[::-1] if flips[k] else list(range(len(pts2)))
+        if flips[k]:                    # same outline run backwards: edge i = old edge E−1−i
             pts2 = [pts2[i][::-1] for i in src]
-            o = -o[src]
-        verts = np.array([(pts2[i - 1][-1] + pts2[i][0]) / 2.0 for i in range(n_e)])
-        edges_json, kinds, devs = [], [], []
-        for i in range(n_e):
-            s, e = verts[i], verts[(i + 1) % n_e]
-            if np.linalg.norm(e - s) < 1e-4:
-                raise ReweaverError(f"panel {k} ({names[k]}): edge {src[i]} starts and ends at the "
-                                    "same point (zero-length chord)")
-            pts = np.vstack([s, pts2[i][1:-1], e])
-            kind, params, dev = fit_edge(pts, tolerance)
-            edge = {"endpoints": [i, (i + 1) % n_e]}
-            if kind != "straight":
-                edge["curvature"] = {"type": kind, "params": [float(params[0]), bool(params[1]),
-                                                              bool(params[2])]
-                                     if kind == "circle" else [[float(a), float(b)] for a, b in params]}
-            edges_json.append(edge)
-            kinds.append(kind)
-            devs.append(dev)
-            final_dir[(k, i)] = int(o[i])
-        normal = normals[k] * (-1.0 if flips[k] else 1.0)
+        verts, edges, kinds, devs = _outline_json(pts2, f"panel {k} ({names[k]})", tolerance)
+        warnings += [f"panel {k} ({names[k]}) edge {i}: best fit ({kinds[i]}) deviates "
+                     f"{d:.3g} cm > tolerance" for i, d in enumerate(devs) if d > tolerance]
+        for new, old in enumerate(src):
+            if edge_labels and edge_labels.get((k, old)):
+                edges[new]["label"] = str(edge_labels[(k, old)])
+            new_index[(k, old)] = new
+            final_dir[(k, new)] = -int(f["dirs"][old]) if flips[k] else int(f["dirs"][old])
+        normal, t = f["normal"] * (-1.0 if flips[k] else 1.0), f["t"]
         if clearance is not None:
-            targets = [curves_cm[c] for c in curve_of if c >= 0] + [patches_cm[k]]
-            front = np.concatenate(targets) @ normal - normal @ t
-            t = t + normal * max(0.0, float(np.percentile(front, 98)) + clearance)
+            targets = np.concatenate([curves_cm[c] for c in curve_of if c >= 0] + [patches_cm[k]])
+            front = float(np.percentile(targets @ normal - normal @ t, 98))
+            t = t + normal * max(0.0, front + clearance)
         panels_json[names[k]] = {"translation": [float(x) for x in t],
-                                 "rotation": [float(x) for x in euler_xyz_deg(r)],
+                                 "rotation": [float(x) for x in euler_xyz_deg(f["r"])],
                                  "vertices": [[float(x), float(y)] for x, y in verts],
-                                 "edges": edges_json}
+                                 "edges": edges}
         info.append({"name": names[k], "reversed": bool(flips[k]), "source_edges": src,
-                     "fit_rms_cm": round(rms, 4), "joint_gap_cm": float(gap_cm[k]), "max_edge_dev_cm": round(max(devs), 5),
+                     "fit_rms_cm": round(f["rms"], 4), "joint_gap_cm": round(f["gap"], 6),
+                     "max_edge_dev_cm": round(max(devs), 5),
                      "edge_dev_cm": [round(d, 5) for d in devs], "kinds": kinds})
-        rev = {old: new for new, old in enumerate(src)}
-        loops[k] = (pts2, [curve_of[s_] for s_ in src], rev)
     stitches = []
     for c, members in sorted(by_curve.items()):
         if len(members) != 2:
             continue
-        sides = [(k, loops[k][2][i]) for k, i in members]
-        dirs = [final_dir[s_] for s_ in sides]
-        if dirs[1] > dirs[0]:
+        sides = [(k, new_index[(k, i)]) for k, i in members]
+        dirs = [final_dir[x] for x in sides]
+        if dirs[1] > dirs[0]:           # side a runs along the curve
             sides = sides[::-1]
-        item = [{"panel": names[k], "edge": int(i)} for k, i in sides]
-        stitches.append(item + (["right_wrong"] if dirs[0] == dirs[1] else []))
+        stitches.append([{"panel": names[k], "edge": int(i)} for k, i in sides]
+                        + (["right_wrong"] if dirs[0] == dirs[1] else []))
     spec = {"pattern": {"panels": panels_json, "stitches": stitches, "panel_order": names},
             "parameters": {}, "parameter_order": [],
             "properties": {"curvature_coords": "relative", "normalize_panel_translation": False,
                            "normalized_edge_loops": True, "units_in_meter": 100},
             "reweaver_export": {"name": name, "tolerance_cm": tolerance, "clearance_cm": clearance,
                                 "panels": info, "warnings": warnings}}
-    _check_areas(spec, name)
+    _check_loadable(spec, name)
     return spec
 
 
-def _check_areas(spec: dict, name: str) -> None:
+def _check_loadable(spec: dict, name: str) -> None:
+    """The spec loads with gcdts and ``check_pattern`` finds no error (e.g. a zero-area panel)."""
     from gcdts.errors import PatternError
     from gcdts.pattern import pattern_from_dict
     from gcdts.pattern.validate import check_pattern
@@ -453,7 +509,7 @@ def _check_areas(spec: dict, name: str) -> None:
         raise ReweaverError(f"exported spec does not load: {exc}") from exc
     errors = [i for i in check_pattern(pattern) if i.severity == "error"]
     if errors:
-        raise ReweaverError(f"{errors[0].location}: {errors[0].message} (degenerate loop)")
+        raise ReweaverError(f"degenerate exported panel: {errors[0].location}: {errors[0].message}")
 
 
 def write_spec(path: str | os.PathLike, spec: dict) -> Path:
