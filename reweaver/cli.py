@@ -114,6 +114,78 @@ def train_cmd(data, preset_name, overrides, out, epochs, steps, resume, device, 
                + (f", val loss {val['loss']:.4g}" if val else "") + f" → {out}")
 
 
+@main.command("eval")
+@click.option("--checkpoint", type=click.Path(exists=True, dir_okay=False), default=None,
+              help="A model checkpoint (RUN/model.pt).")
+@click.option("--data", type=click.Path(exists=True, file_okay=False), default=None,
+              help="The dataset to score on.")
+@click.option("--split", default="test", show_default=True,
+              type=click.Choice(["train", "val", "test", "all"]))
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Report folder: metrics.md, metrics.json, per_garment.csv, pictures/.")
+@click.option("--ablation", is_flag=True,
+              help="Also score each refinement step switched on in turn (the paper's ablation).")
+@click.option("--baseline", is_flag=True,
+              help="Also score the trivial baseline: the training set's most common garment.")
+@click.option("--oracle", "oracle", type=click.Path(exists=True, file_okay=False), default=None,
+              help="Instead of a model: the ground truth of this dataset through GarmentCode "
+                   "export and back (what the export loses).")
+@click.option("--pictures", type=int, default=12, show_default=True,
+              help="Pictures of the first N garments.")
+@click.option("--device", default="cpu", show_default=True)
+@click.option("--batch-size", type=int, default=4, show_default=True)
+@click.option("--no-progress", is_flag=True)
+def eval_cmd(checkpoint, data, split, out, ablation, baseline, oracle, pictures, device,
+             batch_size, no_progress):
+    """The paper's metrics (Acc_p, Acc_e, Acc_o, CD_e, IoU, CD_p, CD_c, panel scale) of a
+    checkpoint on DATA's split, with the paper's rows beside ours; or, with --oracle, what the
+    GarmentCode export of the ground truth loses."""
+    from reweaver.errors import ReweaverError
+    from reweaver.evaluate import _row_table, evaluate, evaluate_oracle
+    try:
+        if oracle:
+            results = evaluate_oracle(oracle, split if split != "test" else "all", out,
+                                      progress=not no_progress)
+        else:
+            if not checkpoint or not data:
+                raise click.UsageError("--checkpoint and --data are required (or --oracle DATASET)")
+            results = evaluate(checkpoint, data, split, out, ablation=ablation, baseline=baseline,
+                               device=device, batch_size=batch_size, pictures=pictures,
+                               progress=not no_progress)
+    except (ReweaverError, ValueError) as exc:
+        _fail(exc)
+    click.echo(_row_table(results))
+    click.echo(f"→ {out}/metrics.md")
+
+
+@main.command("predict")
+@click.option("--checkpoint", required=True, type=click.Path(exists=True, dir_okay=False))
+@click.argument("images", nargs=4, type=click.Path(exists=True, dir_okay=False))
+@click.option("--out", required=True, type=click.Path(file_okay=False))
+@click.option("--name", default="prediction", show_default=True, help="Name of the exported pattern.")
+@click.option("--center", default=None, help="x,y,z (m): where the garment's centre is, "
+              "overriding the model's frame head.")
+@click.option("--scale", type=float, default=None, help="Metres per unit-ball unit (override).")
+@click.option("--drape", is_flag=True, help="Also drape the exported pattern (gcdts drape).")
+@click.option("--device", default="cpu", show_default=True)
+def predict_cmd(checkpoint, images, out, name, center, scale, drape, device):
+    """Four images (front, back, left, right; any size) → curves, patches, panels, a GarmentCode
+    specification (validated; --drape simulates it), a USD file and a picture in OUT."""
+    from reweaver.errors import ReweaverError
+    from reweaver.predict import predict
+    try:
+        c = [float(x) for x in center.split(",")] if center else None
+        if c is not None and len(c) != 3:
+            raise click.BadParameter("--center expects x,y,z")
+        summary = predict(checkpoint, list(images), out, device=device, center=c, scale=scale,
+                          drape=drape, name=name)
+    except ReweaverError as exc:
+        _fail(exc)
+    click.echo(json.dumps(summary, indent=1))
+    if "specification_error" in summary or (drape and summary.get("drape", {}).get("exit")):
+        sys.exit(1)
+
+
 @main.command("check-dataset")
 @click.argument("dataset", type=click.Path(exists=True, file_okay=False))
 @click.option("--preset", "preset_name", default="cpu-small", show_default=True,

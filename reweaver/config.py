@@ -57,6 +57,10 @@ class DecoderConfig:
     # by ~1e-4 at init) and only attention to the images separates them: slow to learn, fine
     # for 120 GPU-hours, not for an hour on a CPU.
     start: str = "zero"
+    # Regress the unit-ball frame itself (centre in metres, log scale) from the image memory, so
+    # a prediction can be placed in the world (export, draping). Not in the paper, whose outputs
+    # stay normalised; a 2-layer MLP (0.1% of the parameters).
+    frame_head: bool = True
 
 
 @dataclass
@@ -85,6 +89,7 @@ class LossConfig:
     edge: float = 300.0
     scale: float = 1e-2
     scale_in_cm: bool = True          # panel-scale L2 on centimetre values (GarmentCode's unit)
+    frame: float = 1.0                # L1 of the predicted frame (centre m, log scale)
     match_geometry: float = 300.0
     match_validity: float = 1.0
     match_patch_points: int = 100     # points per patch in the matching cost (subsampled)

@@ -415,6 +415,8 @@ def garment_to_spec(garment: Garment, *, center, scale: float, name: str = "garm
     center = np.asarray(center, float).reshape(3)
     scale = float(np.asarray(scale, float).reshape(-1)[0])
     n_p = len(garment.panels)
+    if n_p == 0:
+        raise ReweaverError(f"{name}: the garment has no panels to export")
     names = list(panel_names or garment.meta.get("panel_names") or
                  [f"panel_{k}" for k in range(n_p)])
     if len(names) != n_p or len(set(names)) != n_p:

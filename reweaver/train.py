@@ -42,7 +42,7 @@ from reweaver.models.reweaver import build_model, count_parameters
 log = logging.getLogger(__name__)
 
 TERMS = ("loss", "curve_geometry", "curve_validity", "patch_geometry", "patch_validity",
-         "adjacency", "edge", "scale")
+         "adjacency", "edge", "scale", "frame")
 GROUPS = ("encoder", "3d", "2d")
 
 
@@ -222,7 +222,8 @@ def _check_finite(terms: dict, step: int, ids: list[str], d: Dist, device) -> No
 
 def _reduce_terms(terms: dict, d: Dist) -> dict[str, float]:
     keys = list(TERMS)
-    t = torch.stack([terms[k].detach().float() for k in keys])
+    zero = terms["loss"].new_zeros(())
+    t = torch.stack([terms.get(k, zero).detach().float() for k in keys])
     if d.world > 1:
         dist.all_reduce(t)
         t /= d.world
@@ -241,7 +242,8 @@ def evaluate_loss(objective, loader, device, d: Dist, amp: bool) -> dict[str, fl
         with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
             terms, _ = model(batch["images"], batch)
         n = len(batch["ids"])
-        sums[:-1] += torch.stack([terms[k].detach().double() for k in TERMS]) * n
+        zero = terms["loss"].new_zeros(())
+        sums[:-1] += torch.stack([terms.get(k, zero).detach().double() for k in TERMS]) * n
         sums[-1] += n
     if d.world > 1:
         dist.all_reduce(sums)
@@ -304,6 +306,9 @@ def train(cfg: Config, opts: TrainOptions) -> dict:
     sched = build_scheduler(opt, cfg, total, warmup)
 
     step, epoch, batch_pos = 0, 0, 0
+    # running mean of the training samples' unit-ball frames (metres): where a prediction is
+    # placed in the world when the model has no frame head (reweaver predict)
+    norm_acc = {"center": [0.0, 0.0, 0.0], "scale": 0.0, "n": 0}
     if resume is not None:
         model.load_state_dict(resume["model"])
         opt.load_state_dict(resume["optimizer"])
@@ -311,6 +316,7 @@ def train(cfg: Config, opts: TrainOptions) -> dict:
         p = resume["progress"]
         step, epoch, batch_pos = int(p["step"]), int(p["epoch"]), int(p["batch"])
         set_rng_state(resume["rng"])
+        norm_acc = dict(resume.get("norm_acc") or norm_acc)
         if d.main:
             log.info("resumed %s at step %d (epoch %d, batch %d)", ck_path, step, epoch, batch_pos)
 
@@ -333,15 +339,20 @@ def train(cfg: Config, opts: TrainOptions) -> dict:
         log.info("model %s: %s parameters", cfg.preset,
                  ", ".join(f"{k} {v / 1e6:.2f}M" for k, v in n_params.items()))
 
+    def meta() -> dict:
+        n = max(norm_acc["n"], 1)
+        return {"data": str(opts.data), "world": world, "train_samples": len(train_ds),
+                "seed": opts.seed, "stats": {"mean": list(stats["mean"]), "std": list(stats["std"])},
+                "norm": {"center": [c / n for c in norm_acc["center"]],
+                         "scale": norm_acc["scale"] / n, "samples": norm_acc["n"]}}
+
     def checkpoint(path: Path):
         if not d.main:
             return
         save_checkpoint(path, {"config": cfg.to_dict(), "model": model.state_dict(),
                                "optimizer": opt.state_dict(), "scheduler": sched.state_dict(),
                                "progress": {"step": step, "epoch": epoch, "batch": batch_pos},
-                               "rng": rng_state(),
-                               "meta": {"data": str(opts.data), "world": world,
-                                        "train_samples": len(train_ds), "seed": opts.seed}})
+                               "rng": rng_state(), "norm_acc": norm_acc, "meta": meta()})
 
     bar = None
     if d.main and opts.progress:
@@ -356,6 +367,10 @@ def train(cfg: Config, opts: TrainOptions) -> dict:
                                world=world, start_batch=batch_pos)
         t_last = time.perf_counter()
         for batch in _loader(train_ds, cfg, sampler, device):
+            norm_acc["center"] = [a + float(b) for a, b in
+                                  zip(norm_acc["center"], batch["norm_center"].sum(0))]
+            norm_acc["scale"] += float(batch["norm_scale"].sum())
+            norm_acc["n"] += len(batch["ids"])
             batch = to_device(batch, device)
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=amp):
                 terms, _ = ddp(batch["images"], batch)
@@ -422,7 +437,7 @@ def train(cfg: Config, opts: TrainOptions) -> dict:
     if d.main:
         save_checkpoint(out / "model.pt", {"config": cfg.to_dict(), "model": model.state_dict(),
                                            "progress": {"step": step, "epoch": epoch, "batch": batch_pos},
-                                           "meta": {"data": str(opts.data), "world": world}})
+                                           "meta": meta()})
     if tb is not None:
         tb.close()
     return {"steps": step, "epochs": epoch, "final": last_terms, "val": val_terms}

@@ -93,3 +93,32 @@ def tiny_dataset(tmp_path_factory, gcd_sample_dirs) -> Path:
     assert not summary.failed, summary.failed
     _write_stats(root)
     return root
+
+
+@pytest.fixture(scope="session")
+def rendered8(tmp_path_factory, gcd_sample_dirs) -> Path:
+    """Eight garments rendered with Blender at 56² and annotated: the five GCD samples and three
+    built-in garments draped on Anny bodies (``gcdts synth``, seed 0, further draws until three
+    pass, as ``gcdts demo`` does)."""
+    import subprocess
+    import sys
+    pytest.importorskip("bpy")
+    base = tmp_path_factory.mktemp("rendered8")
+    garments = base / "garments"
+    made: list[Path] = []
+    drawn = 0
+    while len(made) < 3 and drawn < 9:
+        want = 3 - len(made)
+        subprocess.run([sys.executable, "-m", "gcdts", "synth", "--n", str(want), "--start",
+                        str(drawn), "--seed", "0", "--out", str(garments), "--workers", "2",
+                        "--skip-failed"], check=False)
+        drawn += want
+        made = sorted(p for p in (garments / "samples").iterdir() if p.is_dir()) \
+            if (garments / "samples").is_dir() else []
+    assert len(made) == 3, f"only {len(made)} of {drawn} built-in garments draped"
+    ds = base / "ds"
+    subprocess.run([sys.executable, "-m", "gcdts", "render", "--garments", str(gcd_sample_dirs[0].parent),
+                    "--garments", str(garments / "samples"), "--out", str(ds), "--resolution", "56",
+                    "--seed", "0"], check=True)
+    subprocess.run([sys.executable, "-m", "gcdts", "annotate", str(ds)], check=True)
+    return ds

@@ -268,12 +268,12 @@ def test_gradients_are_finite_on_real_targets(tiny_dataset):
     obj = TrainingObjective(build_model(cfg.model), cfg.loss)
     terms, _ = obj(batch["images"], batch)
     assert set(terms) == {"loss", "curve_geometry", "curve_validity", "patch_geometry",
-                          "patch_validity", "adjacency", "edge", "scale"}
+                          "patch_validity", "adjacency", "edge", "scale", "frame"}
     terms["loss"].backward()
     grads = [p.grad for p in obj.parameters() if p.requires_grad]
     assert all(g is not None and torch.isfinite(g).all() for g in grads if g is not None)
     # every part of the network gets a gradient (the 2D module through the matched tokens)
     for name in ("encoder", "aggregator", "decoder", "curve_head", "patch_head", "flatten_2d",
-                 "adjacency", "curve_valid", "patch_valid"):
+                 "adjacency", "curve_valid", "patch_valid", "frame_head"):
         sub = getattr(obj.model, name)
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in sub.parameters()), name

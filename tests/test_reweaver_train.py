@@ -192,3 +192,28 @@ def test_two_process_gloo_ddp_step_gives_the_single_process_gradients(tiny_datas
     assert set(single) == set(ddp)
     for n, g in single.items():
         assert torch.allclose(ddp[n], g, rtol=1e-4, atol=1e-6 * max(1.0, float(g.abs().max()))), n
+
+
+@pytest.mark.blender
+def test_tiny_overfits_eight_rendered_garments(rendered8, tmp_path):
+    """Loss falls ≥ 10× and, after thresholding, every training garment's predicted panel
+    count is right."""
+    import numpy as np
+
+    from reweaver.data.dataset import GarmentDataset, collate
+    out = tmp_path / "overfit"
+    cfg = preset("tiny").with_overrides(["optim.batch_size=8", "optim.min_lr=1e-4"])
+    train(cfg, TrainOptions(data=str(rendered8), out=str(out), steps=400, train_split="all",
+                            val_split="all", progress=False, checkpoint_every=10 ** 9, threads=2))
+    rows = _rows(out / "train_log.csv")
+    first = np.mean([float(r["loss"]) for r in rows[:5]])
+    last = np.mean([float(r["loss"]) for r in rows[-5:]])
+    assert first / last >= 10, (first, last)
+    model, cfg = load_model(out / "model.pt")
+    ds = GarmentDataset.open(rendered8, "all", cfg)
+    assert len(ds) == 8
+    batch = collate([ds[i] for i in range(8)])
+    with torch.no_grad():
+        o = model(batch["images"])
+    predicted = (o["patch_logits"].sigmoid() > cfg.refine.patch_threshold).sum(1).tolist()
+    assert predicted == batch["patch_mask"].sum(1).tolist()

@@ -18,6 +18,7 @@ Terms (REWEAVER.md §Losses):
 - ``edge``: w · flip-invariant ordered MSE of each GT edge against the 2D module's edge for it
   (ground-truth topology: each GT panel's edges, tokens from the queries matched to its curves).
 - ``scale``: w · squared error of the panel scale (cm when ``scale_in_cm``).
+- ``frame`` (with the frame head): L1 of the unit-ball frame's centre (m) and log scale.
 """
 
 from __future__ import annotations
@@ -155,11 +156,21 @@ class SetCriterion(nn.Module):
         scale = ((pred_scale - gt_scale) ** 2).sum() / norm["patches"]
         return {"edge": c.edge * edge, "scale": c.scale * scale}
 
+    def loss_frame(self, outputs, targets, norm):
+        if "frame" not in outputs:
+            return {}
+        f = outputs["frame"].float()
+        center = targets["norm_center"].float()
+        log_scale = torch.log(targets["norm_scale"].float().clamp_min(1e-6))
+        err = (f[:, :3] - center).abs().sum(-1) + (f[:, 3] - log_scale).abs()
+        return {"frame": self.cfg.frame * err.sum() / norm["samples"]}
+
     def normalisers(self, targets) -> dict[str, float]:
         P = targets["patch_mask"].sum(1).float()
         C = targets["curve_mask"].sum(1).float()
         counts = {"curves": float(C.sum()), "patches": float(P.sum()),
-                  "pairs": float((P * C).sum()), "edges": float(targets["edge_mask"].sum())}
+                  "pairs": float((P * C).sum()), "edges": float(targets["edge_mask"].sum()),
+                  "samples": float(P.shape[0])}
         g = global_counts(counts, targets["patch_mask"].device)
         w = _world()
         return {k: v / w for k, v in g.items()}
@@ -171,6 +182,7 @@ class SetCriterion(nn.Module):
         terms.update(self.loss_patches(outputs, targets, indices, norm))
         terms.update(self.loss_adjacency(outputs, targets, indices, norm))
         terms.update(self.loss_flatten(out2d, groups, targets, norm))
+        terms.update(self.loss_frame(outputs, targets, norm))
         terms["loss"] = sum(terms.values())
         return terms
 

@@ -9,6 +9,8 @@
     adjacency_logits  [B, Qp, Qc]
     curve_tokens      [B, Qc, W]         decoder tokens, inputs of the 2D module
     patch_tokens      [B, Qp, W]
+    frame             [B, 4]             (with decoder.frame_head) the unit-ball frame in the
+                                         world: centre (metres) and log(scale / metres)
 
 ``ReWeaver.flatten(...)`` is the 2D module (``Flatten2D``), run on groups chosen from the
 ground-truth topology in training and from the refined prediction at inference.
@@ -49,6 +51,7 @@ class ReWeaver(nn.Module):
         self.patch_head = HyperPointHead(d.width, 2, 3, d.hyper_hidden)
         self.adjacency = AdjacencyHead(d.width)
         self.flatten_2d = Flatten2D(d.width, cfg.flatten)
+        self.frame_head = MLP(d.width, d.width, 4, layers=2) if d.frame_head else None
 
     # Parameter groups: the paper's three learning rates and its parameter split (encoder =
     # DINOv2 + aggregator; 3D = decoder and its heads; 2D = the flattening module).
@@ -79,12 +82,15 @@ class ReWeaver(nn.Module):
         curves, patches = self.decoder(memory)
         u_c = curve_grid(curve_points or d.curve_points, device=images.device)
         u_p = patch_grid(patch_grid_n or d.patch_grid, device=images.device)
-        return {"curve_logits": self.curve_valid(curves)[..., 0],
+        out = {"curve_logits": self.curve_valid(curves)[..., 0],
                 "curve_points": self.curve_head(curves, u_c),
                 "patch_logits": self.patch_valid(patches)[..., 0],
                 "patch_points": self.patch_head(patches, u_p),
                 "adjacency_logits": self.adjacency(patches, curves),
                 "curve_tokens": curves, "patch_tokens": patches}
+        if self.frame_head is not None:
+            out["frame"] = self.frame_head(memory.mean(dim=1))
+        return out
 
     def flatten(self, patch_tokens, edge_tokens, occurrence, edge_mask, n_points=None):
         return self.flatten_2d(patch_tokens, edge_tokens, occurrence, edge_mask, n_points)
