@@ -90,9 +90,13 @@ def info_cmd(preset_name, overrides, checkpoint, as_json):
               help="Write OUT/last.pt every N steps (and at each epoch end).")
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--threads", type=int, default=None, help="torch CPU threads.")
+@click.option("--train-split", default="train", show_default=True,
+              type=click.Choice(["train", "val", "test", "all"]), help="Split to train on.")
+@click.option("--val-split", default="val", show_default=True,
+              type=click.Choice(["train", "val", "test", "all"]), help="Split to validate on.")
 @click.option("--no-progress", is_flag=True, help="No progress bar.")
 def train_cmd(data, preset_name, overrides, out, epochs, steps, resume, device, init_encoder,
-              checkpoint_every, seed, threads, no_progress):
+              checkpoint_every, seed, threads, train_split, val_split, no_progress):
     """Train ReWeaver on DATA's train split (validation loss on its val split every epoch).
 
     Runs under `torchrun --nproc-per-node N` as well: DDP with gloo on CPU, NCCL on GPU;
@@ -104,7 +108,8 @@ def train_cmd(data, preset_name, overrides, out, epochs, steps, resume, device, 
         result = train(cfg, TrainOptions(data=data, out=out, epochs=epochs, steps=steps,
                                          resume=resume, device=device, init_encoder=init_encoder,
                                          checkpoint_every=checkpoint_every, seed=seed,
-                                         threads=threads, progress=not no_progress))
+                                         threads=threads, train_split=train_split,
+                                         val_split=val_split, progress=not no_progress))
     except (ReweaverError, ValueError) as exc:
         _fail(exc)
     final = result["final"]

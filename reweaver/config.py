@@ -50,6 +50,7 @@ class DecoderConfig:
     curve_points: int = 50           # points per curve in training (the head is continuous)
     patch_grid: int = 20             # patch sampled on a grid² (u, v) lattice in training
     hyper_hidden: int = 64           # hidden width of the generated point MLPs
+    hyper_code: int = 0              # the hyper-network's hidden width (0: the decoder width)
     head_layers: int = 3             # validity MLP depth
     # Decoder state at layer 0: "zero" (the paper, DETR) or "learned" (a learned content
     # embedding per query, as in Deformable DETR). From zero every query starts with the same
@@ -72,6 +73,7 @@ class FlattenConfig:
     layers: int = 12
     edge_points: int = 50
     hyper_hidden: int = 64
+    hyper_code: int = 0              # (0: the module width)
     max_edges: int = 40              # edges one panel may have (GCD-TS: 13; 20+ in GCD specs)
     max_occurrence: int = 2          # a curve may bound one panel twice (darts: self-stitches)
 
@@ -229,22 +231,29 @@ def paper() -> Config:
 def cpu_small() -> Config:
     """What learns on two CPU cores in about an hour.
 
-    Why these sizes: at 126² a view is 9×9 patches of 14 px (81 tokens, 86 with the camera and
-    register tokens), so one sample's memory is 344 tokens and a step of 8 samples costs a few
-    GFLOP. Widths 192/256 and 4+2+2 encoder/aggregator blocks keep a step near a second on two
-    cores (tools/bench_train.py), i.e. a few thousand samples in an hour: tens of epochs of a
-    few-hundred-garment study set. Query counts sit above the maxima of the data it trains on
-    (built-in garments: ≤ 30 panels, ≤ 100 curves; GCD samples in ../shared: ≤ 27 panels,
-    ≤ 87 curves). From random init the paper's learning rates (tuned to fine-tune a pretrained
-    DINOv2 for 120 GPU-hours) barely move the weights in an hour: 10–30× larger here.
+    Why these sizes (FLOPs from ``torch.utils.flop_counter`` on a batch of 8 real samples;
+    step times in docs/benchmarks.md): at 112² a view is 8×8 patches of 14 px (64 tokens, 69
+    with the camera and register tokens), so a sample's memory is 276 tokens. ViT width 192
+    with 3 blocks and 2+2 aggregator blocks, a 3-layer decoder of width 192 and a 2-layer 2D
+    module of width 128 make a forward pass of a batch of 8 about 25 GFLOP (the paper
+    preset: ~4 TFLOP per sample), a step of a second or two on two cores, i.e. a few thousand
+    samples an hour: tens of epochs of a few-hundred-garment study set. The hyper-networks'
+    hidden code is 64 wide (their last layer, code × ~5000 weights, was a quarter of the
+    forward cost at width 256). Query counts sit above the maxima of the data it trains on
+    (built-in garments: ≤ 30 panels, ≤ 100 curves; GCD samples in ../shared: ≤ 27 panels, ≤
+    87 curves). From random init the paper's learning rates (tuned to fine-tune a pretrained
+    DINOv2 for 120 GPU-hours) barely move the weights in an hour: 10–30× larger here; and the
+    decoder starts from learned per-query states (``DecoderConfig.start``).
     """
     cfg = Config(preset="cpu-small")
     m = cfg.model
-    m.encoder = EncoderConfig(image_size=126, dim=192, depth=4, heads=3, pos_grid=9)
+    m.encoder = EncoderConfig(image_size=112, dim=192, depth=3, heads=3, pos_grid=8)
     m.aggregator = AggregatorConfig(depth=2, heads=4)
-    m.decoder = DecoderConfig(width=256, heads=4, ffn=512, layers=3, curve_queries=120,
-                              patch_queries=40, patch_grid=12, hyper_hidden=64, start="learned")
-    m.flatten = FlattenConfig(width=192, heads=4, ffn=512, layers=3, hyper_hidden=64)
+    m.decoder = DecoderConfig(width=192, heads=4, ffn=512, layers=3, curve_queries=120,
+                              patch_queries=40, patch_grid=12, hyper_hidden=64, hyper_code=64,
+                              start="learned")
+    m.flatten = FlattenConfig(width=128, heads=4, ffn=256, layers=2, hyper_hidden=64,
+                              hyper_code=64)
     cfg.loss.match_patch_points = 64
     cfg.optim = OptimConfig(lr_encoder=4e-4, lr_3d=3e-4, lr_2d=4e-4, weight_decay=1e-4,
                             warmup_epochs=2.0, min_lr=1e-5, clip_grad=1.0, batch_size=8,
@@ -260,7 +269,8 @@ def tiny() -> Config:
     m.encoder = EncoderConfig(image_size=56, dim=48, depth=1, heads=2, pos_grid=4)
     m.aggregator = AggregatorConfig(depth=1, heads=2)
     m.decoder = DecoderConfig(width=64, heads=2, ffn=128, layers=2, curve_queries=100,
-                              patch_queries=32, patch_grid=8, hyper_hidden=32, start="learned")
+                              patch_queries=32, patch_grid=8, hyper_hidden=32, hyper_code=32,
+                              start="learned")
     m.flatten = FlattenConfig(width=64, heads=2, ffn=128, layers=1, hyper_hidden=32)
     cfg.loss.match_patch_points = 32
     cfg.optim = OptimConfig(lr_encoder=1e-3, lr_3d=1e-3, lr_2d=1e-3, weight_decay=0.0,

@@ -277,3 +277,17 @@ def test_gradients_are_finite_on_real_targets(tiny_dataset):
                  "adjacency", "curve_valid", "patch_valid", "frame_head"):
         sub = getattr(obj.model, name)
         assert any(p.grad is not None and p.grad.abs().sum() > 0 for p in sub.parameters()), name
+
+
+def test_matcher_costs_are_the_same_with_and_without_padding_work():
+    # one sample with many panels makes the matcher cost each sample on its own; the costs
+    # must equal the padded batch computation
+    rng = np.random.default_rng(3)
+    out, tgt = _random_case(rng, B=3, Q=6, C=3, P=5)
+    tgt["patch_mask"][1:, 1:] = False           # counts 5, 1, 1: padding would triple the work
+    cfg = preset("tiny").loss
+    m = HungarianMatcher(cfg)
+    ragged = m.cost_matrices(out, tgt)["patches"]
+    dense = m.cost_matrices(out, dict(tgt, patch_mask=torch.ones_like(tgt["patch_mask"])))["patches"]
+    for b, n in enumerate(tgt["patch_mask"].sum(1).tolist()):
+        assert torch.allclose(ragged[b, :, :n], dense[b, :, :n], atol=1e-5)

@@ -29,6 +29,33 @@ def _stage(title: str, args: list[str], ok_codes=(0,)) -> int:
     return code
 
 
+def _reweaver(title: str, args: list[str], ok_codes=(0,)) -> int:
+    click.echo(f"\n== {title}\n$ reweaver {' '.join(args)}")
+    t0 = time.time()
+    code = subprocess.call([sys.executable, "-m", "reweaver", *args])
+    click.echo(f"   ({time.time() - t0:.0f} s, exit {code})")
+    if code not in ok_codes:
+        raise click.ClickException(f"stage '{title}' failed (exit {code})")
+    return code
+
+
+def _model_stages(out: Path, dataset: Path, sample: str, steps: int) -> None:
+    run = out / "model"
+    _reweaver("7. model: train reweaver (preset tiny, a smoke run on this small dataset)",
+              ["train", "--data", str(dataset), "--preset", "tiny", "--out", str(run),
+               "--steps", str(steps), "--set", "optim.batch_size=2", "--train-split", "all",
+               "--val-split", "all", "--resume"])
+    _reweaver("   evaluate it (the paper's metrics; a smoke run scores near zero)",
+              ["eval", "--checkpoint", str(run / "model.pt"), "--data", str(dataset), "--split",
+               "all", "--out", str(out / "eval"), "--pictures", "1"])
+    views = [str(dataset / "samples" / sample / "views" / f"{v}.png")
+             for v in ("front", "back", "left", "right")]
+    # a smoke-trained model may predict nothing exportable: reported, not a demo failure
+    _reweaver("   predict a sewing pattern from one sample's four views",
+              ["predict", "--checkpoint", str(run / "model.pt"), *views, "--out",
+               str(out / "predict")], ok_codes=(0, 1))
+
+
 @click.command("demo")
 @click.option("--out", default="demo_out", show_default=True, type=click.Path(file_okay=False),
               help="Folder for everything the demo writes.")
@@ -37,16 +64,22 @@ def _stage(title: str, args: list[str], ok_codes=(0,)) -> int:
 @click.option("--seed", default=0, show_default=True, help="Dataset seed.")
 @click.option("--resolution", default=518, show_default=True, help="Image size of the rendered views.")
 @click.option("--workers", default=2, show_default=True, help="Worker processes for draping.")
-@click.option("--until", type=click.Choice(["patterns", "synth", "render", "annotate", "qa", "show"]),
-              default="show", show_default=True, help="Stop after this stage.")
-def demo_cmd(out, n_garments, seed, resolution, workers, until):
+@click.option("--until", type=click.Choice(["patterns", "synth", "render", "annotate", "qa", "show",
+                                           "model"]),
+              default="model", show_default=True, help="Stop after this stage.")
+@click.option("--train-steps", default=60, show_default=True,
+              help="Steps of the model's smoke training run (preset tiny).")
+def demo_cmd(out, n_garments, seed, resolution, workers, until, train_steps):
     """Run the whole pipeline on built-in data and say where everything went.
 
     1. inspect + validate the built-in example patterns;
     2. synth: N built-in garment programs on sampled Anny bodies, draped on the CPU;
     3. render: four jittered Cycles views per garment;
     4. annotate: 3D curves/patches linked to the 2D panels, projected into the views;
-    5. qa: report.html + qa.json;  6. show: a picture of one sample.
+    5. qa: report.html + qa.json;  6. show: a picture of one sample;
+    7. model: reweaver trains its `tiny` preset on the dataset for a few steps (a smoke run: a
+       model that learns needs hundreds of garments, docs/reweaver.md), evaluates it and
+       predicts a sewing pattern from one sample's four views.
 
     A garment whose drape misses a quality gate is a failed sample (reported, not kept); the
     demo draws further garments of the same seed until N pass (at most 3N draws) and goes on.
@@ -105,6 +138,8 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until):
     first = sorted(p.name for p in (dataset / "samples").iterdir())[0]
     _stage("6. show: one sample at a glance",
            ["show", str(dataset / "samples" / first), "--out", str(out / f"{first}.png")])
+    if until == "model":
+        _model_stages(out, dataset, first, train_steps)
     qa = json.loads((dataset / "qa" / "qa.json").read_text())
     c = qa["counts"]
     click.echo(f"\n== done: {len(made)} garments draped ({drawn} drawn), {c['samples_complete']} rendered and "
@@ -112,5 +147,8 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until):
                f"{c['samples_with_warnings_only']} with warnings only")
     click.echo(f"   garments (GCD format): {garments / 'samples'}\n   dataset: {dataset}\n"
                f"   QA report: {dataset / 'qa' / 'report.html'}\n   picture: {out / (first + '.png')}")
+    if until == "model":
+        click.echo(f"   model run: {out / 'model'}\n   evaluation: {out / 'eval' / 'metrics.md'}\n"
+                   f"   prediction: {out / 'predict'} (summary.json, a GarmentCode spec, USD, picture)")
     if qa_code:
         sys.exit(qa_code)

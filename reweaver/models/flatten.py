@@ -55,7 +55,7 @@ class Flatten2D(nn.Module):
         self.occurrence = nn.Embedding(cfg.max_occurrence, W)
         self.layers = nn.ModuleList(FlattenLayer(W, cfg.heads, cfg.ffn) for _ in range(cfg.layers))
         self.norm = nn.LayerNorm(W)
-        self.edge_head = HyperPointHead(W, 1, 2, cfg.hyper_hidden)
+        self.edge_head = HyperPointHead(W, 1, 2, cfg.hyper_hidden, code=cfg.hyper_code)
         self.scale_head = MLP(W, W, 1, layers=2)
 
     def forward(self, patch_tokens, edge_tokens, occurrence, edge_mask, n_points: int | None = None):

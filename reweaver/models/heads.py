@@ -48,7 +48,8 @@ def patch_grid(n: int, device=None) -> torch.Tensor:
 class HyperPointHead(nn.Module):
     """``forward(tokens [B, Q, W], params [N, d_in]) → points [B, Q, N, d_out]``."""
 
-    def __init__(self, width: int, d_in: int, d_out: int, hidden: int = 64, fourier: int = 4):
+    def __init__(self, width: int, d_in: int, d_out: int, hidden: int = 64, fourier: int = 4,
+                 code: int = 0):
         super().__init__()
         self.d_in, self.d_out, self.hidden, self.fourier = d_in, d_out, hidden, fourier
         f_in = d_in * (1 + 2 * fourier)
@@ -61,10 +62,13 @@ class HyperPointHead(nn.Module):
             nn.init.kaiming_uniform_(w.T, a=math.sqrt(5))
             base.append(torch.cat([w.reshape(-1), torch.zeros(b)]))
         self.base = nn.Parameter(torch.cat(base))
-        self.hyper = MLP(width, width, n, layers=2)
+        # token → code (``code`` wide) → weight offsets: the last layer, code × n, is most of the
+        # head's cost, so small presets use a narrow code
+        code = code or width
+        self.hyper = MLP(width, code, n, layers=2)
         # offsets start at about a third of the base weights' spread: every query starts near the
         # shared MLP yet differs enough from the others for matching to tell them apart
-        nn.init.normal_(self.hyper.layers[-1].weight, std=0.25 / math.sqrt(width))
+        nn.init.normal_(self.hyper.layers[-1].weight, std=0.25 / math.sqrt(code))
         nn.init.zeros_(self.hyper.layers[-1].bias)
 
     def forward(self, tokens: torch.Tensor, params: torch.Tensor) -> torch.Tensor:

@@ -38,18 +38,19 @@ def flip_invariant_sq_distance(pred: torch.Tensor, gt: torch.Tensor) -> torch.Te
 
 def chamfer_sq(pred: torch.Tensor, gt: torch.Tensor, chunk: int = 16) -> tuple[torch.Tensor, torch.Tensor]:
     """Mean squared nearest-neighbour distances, all pairs of sets: pred [B, Q, N, 3], gt
-    [B, C, M, 3] → (pred→gt [B, Q, C], gt→pred [B, Q, C]). Chunked over queries to bound memory
-    (B·chunk·C·N·M floats at a time)."""
-    Q = pred.shape[1]
-    g2 = (gt ** 2).sum(-1)                                            # [B, C, M]
+    [B, C, M, 3] → (pred→gt [B, Q, C], gt→pred [B, Q, C]). One ``cdist`` (matrix-product form)
+    per chunk of queries against all of a sample's GT points; chunked to bound memory
+    (B·chunk·N·C·M floats at a time)."""
+    B, Q, N, _ = pred.shape
+    C, M = gt.shape[1], gt.shape[2]
+    g = gt.reshape(B, C * M, 3)
     out_pg, out_gp = [], []
     for s in range(0, Q, chunk):
-        p = pred[:, s:s + chunk]                                      # [B, q, N, 3]
-        p2 = (p ** 2).sum(-1)                                         # [B, q, N]
-        d = (p2[:, :, None, :, None] + g2[:, None, :, None, :]
-             - 2.0 * torch.einsum("bqnd,bcmd->bqcnm", p, gt)).clamp_min(0.0)
-        out_pg.append(d.min(dim=4).values.mean(dim=3))
-        out_gp.append(d.min(dim=3).values.mean(dim=3))
+        p = pred[:, s:s + chunk]
+        q = p.shape[1]
+        d = torch.cdist(p.reshape(B, q * N, 3), g).pow(2).reshape(B, q, N, C, M)
+        out_pg.append(d.min(dim=4).values.mean(dim=2))
+        out_gp.append(d.min(dim=2).values.mean(dim=3))
     return torch.cat(out_pg, 1), torch.cat(out_gp, 1)
 
 
@@ -81,8 +82,18 @@ class HungarianMatcher(nn.Module):
                                              targets["curve_points"].float())
         pp = subsample(outputs["patch_points"].float(), c.match_patch_points)
         gp = subsample(targets["patch_points"].float(), c.match_patch_points)
-        pg, gpd = chamfer_sq(pp, gp)
-        d_patch = (pg + gpd) / 2.0
+        counts = targets["patch_mask"].sum(1)
+        if counts.numel() > 1 and counts.max() * counts.numel() > 2 * counts.sum():
+            # Padding would more than double the work (one many-panel garment in the batch):
+            # each sample against its own GT count instead; the same costs, padded after.
+            d_patch = pp.new_full((pp.shape[0], pp.shape[1], gp.shape[1]), 1e6)
+            for b, n in enumerate(counts.tolist()):
+                if n:
+                    pg, gpd = chamfer_sq(pp[b:b + 1], gp[b:b + 1, :int(n)])
+                    d_patch[b, :, :int(n)] = ((pg + gpd) / 2.0)[0]
+        else:
+            pg, gpd = chamfer_sq(pp, gp)
+            d_patch = (pg + gpd) / 2.0
         return {"curves": c.match_geometry * d_curve + c.match_validity * curve_nll[:, :, None],
                 "patches": c.match_geometry * d_patch + c.match_validity * patch_nll[:, :, None]}
 

@@ -47,8 +47,8 @@ class ReWeaver(nn.Module):
         self.decoder = BiPathDecoder(d)
         self.curve_valid = MLP(d.width, d.width, 1, d.head_layers)
         self.patch_valid = MLP(d.width, d.width, 1, d.head_layers)
-        self.curve_head = HyperPointHead(d.width, 1, 3, d.hyper_hidden)
-        self.patch_head = HyperPointHead(d.width, 2, 3, d.hyper_hidden)
+        self.curve_head = HyperPointHead(d.width, 1, 3, d.hyper_hidden, code=d.hyper_code)
+        self.patch_head = HyperPointHead(d.width, 2, 3, d.hyper_hidden, code=d.hyper_code)
         self.adjacency = AdjacencyHead(d.width)
         self.flatten_2d = Flatten2D(d.width, cfg.flatten)
         self.frame_head = MLP(d.width, d.width, 4, layers=2) if d.frame_head else None
