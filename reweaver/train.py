@@ -232,7 +232,8 @@ def _reduce_terms(terms: dict, d: Dist) -> dict[str, float]:
 
 @torch.no_grad()
 def evaluate_loss(objective, loader, device, d: Dist, amp: bool) -> dict[str, float]:
-    """Mean loss terms over a loader (weighted by batch size), averaged over processes."""
+    """Mean loss terms over a loader (weighted by batch size), averaged over processes. Runs the
+    unwrapped objective in eval mode: no collective per batch, one all-reduce at the end."""
     model = objective.module if hasattr(objective, "module") else objective
     sums = torch.zeros(len(TERMS) + 1, dtype=torch.float64, device=device)
     was = model.training
@@ -256,6 +257,9 @@ def evaluate_loss(objective, loader, device, d: Dist, amp: bool) -> dict[str, fl
 def train(cfg: Config, opts: TrainOptions) -> dict:
     """Train; returns {"steps", "epochs", "final": last train terms, "val": last val terms}."""
     device = pick_device(opts.device)
+    if device.type == "cuda" and int(os.environ.get("WORLD_SIZE", "1")) > 1:
+        device = torch.device(f"cuda:{int(os.environ.get('LOCAL_RANK', '0'))}")
+        torch.cuda.set_device(device)
     d = setup_distributed(device)
     if opts.threads:
         torch.set_num_threads(opts.threads)

@@ -166,11 +166,16 @@ class SetCriterion(nn.Module):
         return {"frame": self.cfg.frame * err.sum() / norm["samples"]}
 
     def normalisers(self, targets) -> dict[str, float]:
+        """GT counts of the batch; in training under DDP summed over the processes (and divided
+        by their number, see the module docstring). In eval mode each process keeps its own
+        (validation batches may differ in number between processes: no collective here)."""
         P = targets["patch_mask"].sum(1).float()
         C = targets["curve_mask"].sum(1).float()
         counts = {"curves": float(C.sum()), "patches": float(P.sum()),
                   "pairs": float((P * C).sum()), "edges": float(targets["edge_mask"].sum()),
                   "samples": float(P.shape[0])}
+        if not self.training:
+            return {k: max(v, 1.0) for k, v in counts.items()}
         g = global_counts(counts, targets["patch_mask"].device)
         w = _world()
         return {k: v / w for k, v in g.items()}
