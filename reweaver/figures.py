@@ -81,6 +81,11 @@ def garment_figure(sample: Path, pred: Garment, gt: Garment, path: Path,
                      f"panel {g}: {pred.panels[p].n_edges} / {gt.panels[g].n_edges} edges")
     fig.suptitle(f"{sample.name}: {pred.n_patches} panels predicted, {gt.n_patches} true "
                  "(red: predicted, green: annotated)", fontsize=9)
+    return _save(fig, path)
+
+
+def _save(fig, path) -> Path:
+    import matplotlib.pyplot as plt
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -122,9 +127,4 @@ def prediction_figure(images, pred: Garment, path: Path, max_panels: int = 8) ->
         ax = fig.add_subplot(rows, 4, 8 + k + 1)
         _draw_panels(ax, panel, None, f"panel {k}: {panel.n_edges} edges, {panel.scale * 100:.0f} cm")
     fig.suptitle(f"{pred.n_patches} panels, {pred.n_curves} curves", fontsize=9)
-    fig.tight_layout()
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path)
-    plt.close(fig)
-    return path
+    return _save(fig, path)

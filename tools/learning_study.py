@@ -5,8 +5,9 @@ and finished work is skipped), so the study can be rebuilt on a new machine with
 
     .venv/bin/python tools/learning_study.py --root STUDY [--garments 380] [--steps 1800]
 
-1. ``gcdts synth``: built-in garments on sampled Anny bodies, draped (``--no-fallback``: one
-   recipe per garment; a garment that misses a gate is dropped, not retried);
+1. ``gcdts synth``: built-in garments on sampled Anny bodies, draped with the two cheap recipes
+   (``coarse-vbd``, then ``limited-vbd`` for stretch failures, which reuses the coarse drape);
+   a garment that misses a gate is dropped, not retried;
 2. ``gcdts render`` at the preset's resolution (the GCD samples in ../shared as well), then
    ``gcdts annotate``;
 3. ``reweaver train --preset cpu-small`` for a fixed step budget (validation loss every epoch);
@@ -69,7 +70,7 @@ def plot(run_dir: Path, out: Path) -> None:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument("--root", required=True, type=Path)
-    ap.add_argument("--garments", type=int, default=380)
+    ap.add_argument("--garments", type=int, default=470)
     ap.add_argument("--seed", type=int, default=7)
     ap.add_argument("--preset", default="cpu-small")
     ap.add_argument("--resolution", type=int, default=112, help="the preset's input size")
@@ -84,7 +85,8 @@ def main() -> None:
     garments, ds, run_dir = root / "garments", root / "ds", root / "run"
     if a.only in (None, "data"):
         run([py, "-m", "gcdts", "synth", "--n", str(a.garments), "--seed", str(a.seed), "--out",
-             str(garments), "--workers", str(a.workers), "--skip-failed", "--no-fallback",
+             str(garments), "--workers", str(a.workers), "--skip-failed",
+             "--recipes", "coarse-vbd,limited-vbd",
              "--timeout", "600"], ok=(0, 1))
         sources = ["--garments", str(garments / "samples")]
         if GCD.is_dir():

@@ -18,11 +18,12 @@ def builtin_examples() -> list[Path]:
     return sorted(Path(str(p)) for p in root.iterdir() if p.name.endswith("_specification.json"))
 
 
-def _stage(title: str, args: list[str], ok_codes=(0,)) -> int:
-    """Run one pipeline command as its own process (as a user would) and report it."""
-    click.echo(f"\n== {title}\n$ gcdts {' '.join(args)}")
+def _stage(title: str, args: list[str], ok_codes=(0,), program: str = "gcdts") -> int:
+    """Run one pipeline command (``gcdts`` or ``reweaver``) as its own process, as a user
+    would, and report it."""
+    click.echo(f"\n== {title}\n$ {program} {' '.join(args)}")
     t0 = time.time()
-    code = subprocess.call([sys.executable, "-m", "gcdts", *args])
+    code = subprocess.call([sys.executable, "-m", program, *args])
     click.echo(f"   ({time.time() - t0:.0f} s, exit {code})")
     if code not in ok_codes:
         raise click.ClickException(f"stage '{title}' failed (exit {code})")
@@ -30,13 +31,7 @@ def _stage(title: str, args: list[str], ok_codes=(0,)) -> int:
 
 
 def _reweaver(title: str, args: list[str], ok_codes=(0,)) -> int:
-    click.echo(f"\n== {title}\n$ reweaver {' '.join(args)}")
-    t0 = time.time()
-    code = subprocess.call([sys.executable, "-m", "reweaver", *args])
-    click.echo(f"   ({time.time() - t0:.0f} s, exit {code})")
-    if code not in ok_codes:
-        raise click.ClickException(f"stage '{title}' failed (exit {code})")
-    return code
+    return _stage(title, args, ok_codes, program="reweaver")
 
 
 def _model_stages(out: Path, dataset: Path, sample: str, steps: int) -> None:
