@@ -31,12 +31,21 @@ def raw_prediction(outputs: dict, b: int) -> RawPrediction:
 
 
 @torch.no_grad()
-def flatten_topology(model, outputs: dict, b: int, topo: Topology, n_points: int = 50):
+def flatten_topology(model, outputs: dict, b: int, topo: Topology, n_points: int = 50,
+                     raw: RawPrediction | None = None):
     """Run the 2D module on sample b's refined topology: for each kept patch, the kept curves
-    adjacent to it. Returns per patch (edges [E, n, 2] normalised, curve positions [E] into
-    ``topo.curves``, scale in metres)."""
+    adjacent to it (at most the 2D module's ``max_edges``: the most confident adjacencies, so
+    a poorly trained model cannot hand loop pruning a hundred edges). Returns per patch (edges
+    [E, n, 2] normalised, curve positions [E] into ``topo.curves``, scale in metres)."""
     P = len(topo.patches)
-    groups = [np.nonzero(topo.adjacency[i])[0] for i in range(P)]
+    cap = model.cfg.flatten.max_edges
+    groups = []
+    for i in range(P):
+        g = np.nonzero(topo.adjacency[i])[0]
+        if len(g) > cap and raw is not None:
+            score = raw.adjacency_scores[topo.patches[i], np.asarray(topo.curves)[g]]
+            g = np.sort(g[np.argsort(-score, kind="stable")[:cap]])
+        groups.append(g[:cap])
     K = max([len(g) for g in groups] + [1])
     dev = outputs["curve_tokens"].device
     edge_q = torch.zeros(P, K, dtype=torch.long, device=dev)
@@ -61,7 +70,7 @@ def reconstruct(model, outputs: dict, b: int, cfg: RefineConfig) -> Garment:
     raw = raw_prediction(outputs, b)
     topo = select_topology(raw, cfg)
     panels: list[Panel] = []
-    for edges, curve_pos, scale in flatten_topology(model, outputs, b, topo):
+    for edges, curve_pos, scale in flatten_topology(model, outputs, b, topo, raw=raw):
         if len(curve_pos) == 0:
             panels.append(Panel(np.zeros((0, edges.shape[1] if edges.ndim == 3 else 50, 2)),
                                 np.zeros(0, np.int64), scale))
