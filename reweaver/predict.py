@@ -77,23 +77,42 @@ def waist_labels(garment: Garment, center, scale: float) -> dict:
     return labels
 
 
-def exportable(garment: Garment) -> tuple[Garment, list[dict]]:
-    """The garment without the panels a sewing pattern cannot hold (fewer than two edges,
-    non-finite points), and a record of those dropped."""
+def export_dropping_bad_panels(garment: Garment, center, scale: float, name: str,
+                               labels: dict) -> tuple[dict, list[dict]]:
+    """``garment_to_spec`` of the panels a sewing pattern can hold: a panel with fewer than two
+    edges or non-finite points, or one the exporter refuses (its loop does not close, a
+    degenerate edge, …), is dropped with its reason (indices: the prediction's panels) and the
+    rest exported. Raises when nothing is left."""
+    import re
+
+    from reweaver.export import garment_to_spec
     keep, dropped = [], []
     for k, p in enumerate(garment.panels):
         if p.n_edges < 2 or not np.isfinite(p.edges).all() or not np.isfinite(p.scale):
-            dropped.append({"panel": k, "edges": p.n_edges, "reason": "fewer than 2 edges"
-                            if p.n_edges < 2 else "non-finite points"})
+            dropped.append({"panel": k, "reason": "fewer than 2 edges" if p.n_edges < 2
+                            else "non-finite points"})
         else:
             keep.append(k)
-    if not dropped:
-        return garment, []
-    return Garment(curve_points=garment.curve_points, patch_points=garment.patch_points[keep],
-                   adjacency=garment.adjacency[keep], panels=[garment.panels[k] for k in keep],
-                   curve_scores=garment.curve_scores,
-                   patch_scores=None if garment.patch_scores is None else garment.patch_scores[keep],
-                   meta=garment.meta), dropped
+    if not keep:
+        raise ReweaverError(f"{name}: no panel can be exported"
+                            + (f" ({len(dropped)} dropped)" if dropped else " (none predicted)"))
+    while True:
+        sub = Garment(curve_points=garment.curve_points, patch_points=garment.patch_points[keep],
+                      adjacency=garment.adjacency[keep], panels=[garment.panels[k] for k in keep],
+                      curve_scores=garment.curve_scores, meta=garment.meta)
+        sub_labels = {(keep.index(k), i): v for (k, i), v in labels.items() if k in keep}
+        try:
+            spec = garment_to_spec(sub, center=center, scale=scale, name=name,
+                                   panel_names=[f"panel_{k}" for k in keep],
+                                   edge_labels=sub_labels or None)
+            return spec, dropped
+        except ReweaverError as exc:
+            m = re.search(r"panel_(\d+)", str(exc))
+            k = int(m.group(1)) if m else None
+            if k is None or k not in keep or len(keep) == 1:
+                raise
+            keep.remove(k)
+            dropped.append({"panel": k, "reason": str(exc)})
 
 
 def _frame(outputs, meta, center, scale):
@@ -137,7 +156,7 @@ def predict(checkpoint, images, out, *, device: str = "cpu", center=None, scale=
             drape: bool = False, name: str = "prediction", drape_timeout: float = 900) -> dict:
     """Everything in the module docstring; returns a summary dict (also written as
     ``summary.json``)."""
-    from reweaver.export import garment_to_spec, write_spec
+    from reweaver.export import write_spec
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
     ck = load_checkpoint(checkpoint)
@@ -156,14 +175,13 @@ def predict(checkpoint, images, out, *, device: str = "cpu", center=None, scale=
                "edges_per_panel": [p.n_edges for p in garment.panels],
                "frame": {"center_m": c.tolist(), "scale_m": s, "from": how}}
     save_prediction(out / "prediction.npz", garment, c, s)
-    export, dropped = exportable(garment)
-    if dropped:
-        summary["panels_not_exported"] = dropped
-    labels = waist_labels(export, c, s)
+    labels = waist_labels(garment, c, s)
     summary["waist_labels"] = len(labels)
     spec_path = out / f"{name}_specification.json"
     try:
-        spec = garment_to_spec(export, center=c, scale=s, name=name, edge_labels=labels or None)
+        spec, dropped = export_dropping_bad_panels(garment, c, s, name, labels)
+        if dropped:
+            summary["panels_not_exported"] = dropped
         write_spec(spec_path, spec)
         summary["specification"] = str(spec_path)
     except ReweaverError as exc:

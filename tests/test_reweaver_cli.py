@@ -86,7 +86,7 @@ def test_predict_writes_its_outputs_and_reports_an_empty_prediction(tiny_run, ti
         assert z["curve_points"].shape[0] == summary["curves"]
     # a 4-step model predicts nothing exportable: said so, exit status 1
     if summary["panels"] == 0:
-        assert p.returncode == 1 and "no panels" in summary["specification_error"]
+        assert p.returncode == 1 and "no panel can be exported" in summary["specification_error"]
     bad = rw("predict", "--checkpoint", tiny_run / "model.pt", *views[:3], "--out", out, check=False)
     assert bad.returncode != 0
 
@@ -119,3 +119,20 @@ def test_waist_labels_find_the_waist_ring_of_bottoms(tiny_dataset):
         else:
             assert labels == {}, e.id
     assert checked >= 2
+
+
+def test_export_of_a_prediction_drops_only_the_panels_a_pattern_cannot_hold(tiny_dataset):
+    from reweaver.predict import export_dropping_bad_panels
+    from reweaver.structures import Panel
+    e = next(x for x in index_dataset(tiny_dataset, "all").entries if x.id == "rand_3MX8P0MTR6")
+    a = load_npz(e)
+    g = garment_from_targets(targets_from_arrays(a))
+    broken = g.panels[1].edges.copy()
+    broken[0] += 0.5                                    # its loop no longer closes
+    g.panels[1] = Panel(broken, g.panels[1].curves, g.panels[1].scale)
+    g.panels[2] = Panel(g.panels[2].edges[:1], g.panels[2].curves[:1], g.panels[2].scale)
+    spec, dropped = export_dropping_bad_panels(g, a["norm_center"], float(a["norm_scale"][0]),
+                                               "x", {})
+    assert sorted(d["panel"] for d in dropped) == [1, 2]
+    assert "does not close" in next(d for d in dropped if d["panel"] == 1)["reason"]
+    assert sorted(spec["pattern"]["panels"]) == sorted(f"panel_{k}" for k in (0, 3, 4, 5))
