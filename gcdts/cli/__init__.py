@@ -14,6 +14,7 @@ COMMANDS = {
     "annotate": "gcdts.cli.annotate:annotate_cmd",
     "demo": "gcdts.cli.demo:demo_cmd",
     "drape": "gcdts.cli.drape:drape_cmd",
+    "export": "gcdts.cli.export:export_cmd",
     "inspect": "gcdts.cli.inspect:inspect_cmd",
     "qa": "gcdts.cli.qa:qa_cmd",
     "render": "gcdts.cli.render:render_cmd",
