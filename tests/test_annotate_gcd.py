@@ -213,3 +213,18 @@ def test_same_seed_same_bytes_other_seed_other_patches(gcd_sample_dirs, annotate
     assert not np.allclose(other["patch_points"], ann.arrays["patch_points"])
     for key in ("curve_points", "edge_points", "adjacency", "norm_center"):
         assert np.array_equal(other[key], ann.arrays[key])
+
+
+def test_a_degenerate_stitch_side_is_a_named_annotation_error(gcd_sample_dirs):
+    """Side b of a stitch whose mesh vertices coincide (zero 3D length) while side a is fine:
+    an AnnotationError naming the stitch, the curve and both sides, not a JSON ValueError."""
+    from gcdts.annotate import AnnotationError
+    g = read_gcd_folder(gcd_sample_dirs[1])
+    topo = build_topology(g.pattern)
+    j = int(np.flatnonzero(topo.curve_stitch >= 0)[0])
+    key_b = topo.edge_keys[topo.curve_edges[j, 1]]
+    chain = g.chains[key_b]
+    g.chains[key_b] = np.array([chain[0], chain[0]])
+    with pytest.raises(AnnotationError, match=rf"stitch {topo.curve_stitch[j]} \(curve {j}\): side b") as e:
+        annotate(g, AnnotationParams(seed=1))
+    assert repr(key_b[0]) in str(e.value) and gcd_sample_dirs[1].name in str(e.value)

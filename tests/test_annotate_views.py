@@ -20,6 +20,7 @@ from gcdts.testing.fake_render import mock_render
 from gcdts.annotate.store import read_annotation
 from gcdts.cli import main
 from gcdts.dataset import VIEWS, open_dataset, sha256_file
+from gcdts.geometry.camera import pixel_index
 
 SIZE = 200
 
@@ -74,11 +75,13 @@ def test_projection_shapes_and_pixels(rendered):
     assert a["curve_pixels"].shape == (4, c, 50, 2) and a["curve_pixels"].dtype == np.float32
     assert a["curve_visible"].shape == (4, c, 50) and a["curve_visible"].dtype == bool
     for i, cam in enumerate(cams):
+        # back-projected through the inverse camera, pixel + depth give the curve points again
         K, R, t = (np.asarray(cam[k], float) for k in ("K", "R", "t"))
-        x = a["curve_points"].reshape(-1, 3).astype(np.float64) @ R.T + t
-        uv = (x @ K.T)[:, :2] / x[:, 2:]
-        assert np.abs(uv - a["curve_pixels"][i].reshape(-1, 2)).max() < 1e-2
-        assert np.allclose(a["curve_depth"][i].reshape(-1), x[:, 2], atol=1e-5)
+        uv = a["curve_pixels"][i].reshape(-1, 2).astype(np.float64)
+        z = a["curve_depth"][i].reshape(-1).astype(np.float64)
+        ray = np.linalg.solve(K, np.stack([uv[:, 0], uv[:, 1], np.ones(len(uv))]))
+        world = ((ray * z).T - t) @ R
+        assert np.abs(world - a["curve_points"].reshape(-1, 3)).max() < 1e-4
 
 
 def test_visibility_agrees_with_ray_casting(rendered):
@@ -87,7 +90,7 @@ def test_visibility_agrees_with_ray_casting(rendered):
     folder, _, sample = rendered
     a, _ = read_annotation(sample)
     cams = json.loads((sample / "cameras.json").read_text())["views"]
-    from gcdts.annotate.views import read_depth_exr
+    from gcdts.io.images import read_depth
     from gcdts.io import read_ply
     g = read_ply(sample / "garment.ply")
     b = read_ply(sample / "body.ply")
@@ -101,10 +104,10 @@ def test_visibility_agrees_with_ray_casting(rendered):
         truth = ~ray_occluded(-R.T @ t, pts[pick], tri, tol=0.01)
         got = a["curve_visible"][i].reshape(-1)[pick]
         agree.append((truth == got).mean())
-        depth = read_depth_exr(sample / "views" / f"{cam['name']}_depth.exr")
+        depth = read_depth(sample / "views" / f"{cam['name']}_depth.exr")
         px = a["curve_pixels"][i].reshape(-1, 2)[pick]
         for m in np.flatnonzero(truth != got):
-            c, r = int(np.rint(px[m, 0])), int(np.rint(px[m, 1]))
+            c, r = (int(x) for x in pixel_index(px[m], depth.shape[1], depth.shape[0])[:2])
             win = depth[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2]
             assert not np.isfinite(win).all() or win.max() - win.min() > 0.05, (cam["name"], win)
         vis = a["curve_visible"][i]
@@ -122,8 +125,7 @@ def test_visible_points_land_on_their_panels_in_the_index_maps(rendered):
         for j in range(len(pix)):
             panels = 2 + np.flatnonzero(a["adjacency"][:, j])
             vis = a["curve_visible"][i, j]
-            cols = np.rint(pix[j, vis, 0]).astype(int)       # integer pixel centres
-            rows = np.rint(pix[j, vis, 1]).astype(int)
+            cols, rows, _ = pixel_index(pix[j, vis], index.shape[1], index.shape[0])
             for r, c in zip(rows, cols):
                 win = index[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2]
                 hits += np.isin(win, panels).any()
@@ -227,8 +229,25 @@ def test_annotates_a_real_cycles_render(gcd_sample_dirs, tmp_path):
         assert 0.1 < vis.mean() < 0.9
         for j in range(len(pix)):
             panels = 2 + np.flatnonzero(a["adjacency"][:, j])
-            for c, r in zip(np.rint(pix[j, vis[j], 0]).astype(int),
-                            np.rint(pix[j, vis[j], 1]).astype(int)):
+            for c, r in zip(*pixel_index(pix[j, vis[j]], index.shape[1], index.shape[0])[:2]):
                 hits += np.isin(index[max(r - 1, 0):r + 2, max(c - 1, 0):c + 2], panels).any()
                 total += 1
     assert total > 1000 and hits / total > 0.9, hits / total
+
+
+def test_nan_in_a_depth_map_is_a_corrupt_view_not_background(rendered, gcd_sample_dirs, tmp_path):
+    """+inf is background; a NaN depth pixel is no value at all: annotation refuses the sample
+    (named file), it does not treat the pixel as far away."""
+    from gcdts.annotate.views import read_views
+    from gcdts.io.images import read_depth, write_depth
+    sample = fake_render(rendered[0], tmp_path / "ds", size=64)
+    path = sample / "views" / "back_depth.exr"
+    depth = read_depth(path)
+    depth[32, 32] = np.nan
+    write_depth(path, depth)
+    from gcdts.annotate import AnnotationError
+    with pytest.raises(AnnotationError, match="1 NaN pixels") as e:
+        read_views(sample)
+    assert "back_depth.exr" in str(e.value)
+    res = CliRunner().invoke(main, ["annotate", str(tmp_path / "ds")])
+    assert res.exit_code == 1 and "NaN" in res.output

@@ -64,3 +64,22 @@ def test_write_body_meta(tmp_path, garmentcode_assets):
     meta = json.loads((tmp_path / "body_meta.json").read_text())
     assert meta["source"] == "gcd" and meta["licence"] == "GCD" and meta["k"] == 1
     assert np.allclose(read_obj(path).vertices, b.vertices, atol=1e-6)
+
+
+def test_uvless_obj_read_by_trimesh_equals_the_loop(gcd_sample_dirs, tmp_path):
+    """UV-less triangle OBJs (GCD's bodies) are parsed by trimesh (order kept); files with UVs
+    or polygons by our loop. Both give the same arrays: the same body written with a UV line
+    and without one reads back identically."""
+    import gcdts.io.obj as obj
+    path = next(gcd_sample_dirs[0].glob("*.obj"))
+    fast = read_obj(path)
+    text = path.read_text()
+    assert "\nvt " not in text and fast.uv is None
+    loop_file = tmp_path / "with_uv.obj"                  # one vt line sends it down the loop
+    loop_file.write_text(text + "\nvt 0.5 0.5\n")
+    slow = read_obj(loop_file)
+    assert np.array_equal(fast.vertices, slow.vertices) and np.array_equal(fast.faces, slow.faces)
+    bad = tmp_path / "bad.obj"
+    bad.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 9\n")
+    with pytest.raises(MeshError, match="bad.obj: malformed OBJ"):
+        obj.read_obj(bad)

@@ -70,18 +70,24 @@ def test_gates_pass_and_fail_for_the_right_reasons():
     # pushed 3 cm down into the sphere: the vertices inside the body are counted
     inside = measure(rest - [0, 3.0, 0], faces, uv, orig, 0, sdf, body_min_y=-10.0)
     assert inside.inside_fraction > 0.1 and any("inside the body" in m for m in inside.failures)
+    assert "inside" in inside.failure_kinds
     # stretched by 20% in x: the stretch gate fails
     st = rest.copy(); st[:, 0] *= 1.2
-    assert any("rest length" in m for m in measure(st, faces, uv, orig, 0, sdf, -10.0).failures)
+    stretched = measure(st, faces, uv, orig, 0, sdf, -10.0)
+    assert any("rest length" in m for m in stretched.failures) and "stretch" in stretched.failure_kinds
     # 20 cm away: not resting on the body
     far = measure(rest + [0, 20.0, 0], faces, uv, orig, 0, sdf, body_min_y=-10.0)
-    assert any("not resting" in m for m in far.failures)
+    assert any("not resting" in m for m in far.failures) and "resting" in far.failure_kinds
     # fallen through the floor
     fell = measure(rest - [0, 40.0, 0], faces, uv, orig, 0, sdf, body_min_y=-10.0)
-    assert any("fell or exploded" in m for m in fell.failures)
+    assert any("fell or exploded" in m for m in fell.failures) and "fell" in fell.failure_kinds
     # non-finite
     bad = rest.copy(); bad[3] = np.nan
-    assert not measure(bad, faces, uv, orig, 0, sdf, -10.0).ok
+    blown = measure(bad, faces, uv, orig, 0, sdf, -10.0)
+    assert not blown.ok and blown.failure_kinds == ["blew up"]
+    # one kind per message, in the same order
+    for q in (inside, stretched, far, fell, blown):
+        assert len(q.failure_kinds) == len(q.failures)
 
 
 def test_seam_gap_is_the_spread_of_stitch_copies():
@@ -93,7 +99,7 @@ def test_seam_gap_is_the_spread_of_stitch_copies():
     orig = np.concatenate([[0, 0], np.arange(1, len(uv) - 1)])
     q = measure(pos, faces, uv, orig, 1, sdf, -10.0)
     assert abs(q.seam_gap_cm - 1.0) < 1e-9
-    assert any("seam gap" in m for m in q.failures)
+    assert any("seam gap" in m for m in q.failures) and "seam" in q.failure_kinds
 
 
 def test_chamfer_of_shifted_clouds():

@@ -105,14 +105,14 @@ def test_waist_hold_and_floor():
     np.testing.assert_allclose(y, [0.5, 1.5])
 
 
-STRETCH = "only 92.0% of edges within ±10% of rest length (need 95%; p5 0.96, p95 1.13)"
-RESTING = "median distance to the body 4.7 cm >= 3.0 cm (not resting on the body)"
-UNSETTLED = "did not settle in 110 frames (95th-percentile speed 0.171 m/s)"
+STRETCH = ("stretch", "only 92.0% of edges within ±10% of rest length (need 95%; p5 0.96, p95 1.13)")
+RESTING = ("resting", "median distance to the body 4.7 cm >= 3.0 cm (not resting on the body)")
+UNSETTLED = ("settle", "did not settle in 110 frames (95th-percentile speed 0.171 m/s)")
 
 
 def _fake_drape(pipeline, outcomes):
-    """A drape_box_mesh stand-in: attempt k returns outcomes[k] (None: passes, a message: that
-    gate missed, an exception: raised)."""
+    """A drape_box_mesh stand-in: attempt k returns outcomes[k] (None: passes, a (kind,
+    message) pair: that gate missed, an exception: raised)."""
     from gcdts.drape.metrics import DrapeQuality
     calls = []
 
@@ -121,20 +121,30 @@ def _fake_drape(pipeline, outcomes):
         out = outcomes[len(calls) - 1]
         if isinstance(out, Exception):
             raise out
-        q = DrapeQuality(0.0, 0.0, 1.0, 1.0, 1.0, 0.4, 1.0, 0.0, 0.0, True,
-                         [] if out is None else [out])
+        q = DrapeQuality(0.0, 0.0, 1.0, 1.0, 1.0, 0.4, 1.0, 0.0, 0.0, True)
+        if out is not None:
+            q.fail(*out)
         return pipeline.DrapeResult(np.full((1, 3), float(len(calls))), q,
                                     {"simulate": 1.0, "measure": 0.5}, {"frames": 70})
     return drape, calls
 
 
-def test_failure_kinds_name_every_gate():
-    from gcdts.drape.metrics import failure_kinds
-    assert failure_kinds([STRETCH, RESTING, UNSETTLED]) == {"stretch", "resting", "settle"}
-    assert failure_kinds(["seam gap 0.61 cm >= 0.5 cm", "1.31% of vertices inside the body (limit 1%)",
-                          "garment fell or exploded (p99 distance to body 70 cm, ...)",
-                          "non-finite vertex positions (simulation blew up)",
-                          "something new"]) == {"seam", "inside", "fell", "blew up", "other"}
+def test_recipes_are_chosen_by_the_failure_kind_not_the_message(monkeypatch):
+    """The fallback reads each missed gate's kind: a reworded message changes nothing, and a
+    message that merely mentions another gate's words does not pull in that gate's recipes."""
+    from gcdts.drape import pipeline
+    from gcdts.drape.metrics import FAILURE_KINDS, DrapeQuality
+    for outcomes, tried in [((("stretch", "edges too long"), None), ["coarse-vbd", "limited-vbd"]),
+                            ((("resting", "only 92.0% of edges within ±10% of rest length"), None),
+                             ["coarse-vbd", "soft-vbd"])]:
+        drape, calls = _fake_drape(pipeline, outcomes)
+        monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
+        r = pipeline.drape_with_recipes(None, None, None, sdf=object())
+        assert [a["recipe"] for a in r.solver["attempts"]] == tried
+        assert r.solver["attempts"][0]["failure_kinds"] == [outcomes[0][0]]
+    assert set(FAILURE_KINDS) == set().union(*pipeline.RECIPE_TARGETS.values())
+    with pytest.raises(ValueError, match="unknown drape failure kind 'wobbly'"):
+        DrapeQuality(0.0, 0.0, 1.0, 1.0, 1.0, 0.4, 1.0, 0.0, 0.0, True).fail("wobbly", "x")
 
 
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):

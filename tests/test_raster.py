@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcdts.geometry import intrinsics_from_fov, look_at, project_points, rasterize
+from gcdts.geometry import intrinsics_from_fov, look_at, pixel_index, project_points, rasterize
 
 W, H = 64, 48
 K = np.array([[50.0, 0.0, 32.0], [0.0, 50.0, 24.0], [0.0, 0.0, 1.0]])
@@ -92,8 +92,7 @@ def test_projected_centroids_find_their_own_faces():
     for sel, want in ((np.flatnonzero(big & (cos > 0.3)), True),
                       (np.flatnonzero(big & (cos < -0.3)), False)):
         assert len(sel) > 30
-        cols = np.rint(px[sel, 0]).astype(int)
-        rows = np.rint(px[sel, 1]).astype(int)
+        cols, rows, _ = pixel_index(px[sel], 200, 200)      # the one pixel rule
         own = fid[rows, cols] == sel
         if want:
             assert own.mean() > 0.95

@@ -21,7 +21,7 @@ from gcdts.cli import main as cli
 from gcdts.dataset.store import VIEWS, Manifest, sha256_file
 from gcdts.gcd import find_body_mesh, read_body, read_sample
 from gcdts.io import read_ply
-from gcdts.render.camera import PinholeCamera
+from gcdts.geometry.camera import PinholeCamera
 
 pytestmark = pytest.mark.blender
 
@@ -65,45 +65,16 @@ def decoded(sample_dir: Path) -> dict[str, np.ndarray]:
 
 
 def rasterize(cam: PinholeCamera, meshes) -> tuple[np.ndarray, np.ndarray]:
-    """Reference z-buffer of triangle meshes [(vertices [N, 3] m, faces [F, 3], label per face
-    [F])] sampled at pixel centres → (label map [H, W], z-depth [H, W], +inf background)."""
-    H, W = cam.height, cam.width
-    depth = np.full(H * W, np.inf)
-    label = np.zeros(H * W, np.int64)
-    cand_pix, cand_z, cand_lab = [], [], []
-    for verts, faces, lab in meshes:
-        uv, z = cam.project(verts)
-        tri, tz = uv[faces], z[faces]
-        ok = np.all(tz > 1e-3, axis=1)
-        tri, tz, lab = tri[ok], tz[ok], lab[ok]
-        u0 = np.ceil(tri[..., 0].min(1)).astype(int)
-        u1 = np.floor(tri[..., 0].max(1)).astype(int)
-        v0 = np.ceil(tri[..., 1].min(1)).astype(int)
-        v1 = np.floor(tri[..., 1].max(1)).astype(int)
-        a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
-        area = (b[:, 0] - a[:, 0]) * (c[:, 1] - a[:, 1]) - (b[:, 1] - a[:, 1]) * (c[:, 0] - a[:, 0])
-        for dy in range(int((v1 - v0).max()) + 1):
-            for dx in range(int((u1 - u0).max()) + 1):
-                px, py = u0 + dx, v0 + dy
-                m = (px <= u1) & (py <= v1) & (px >= 0) & (px < W) & (py >= 0) & (py < H) & (np.abs(area) > 1e-12)
-                if not m.any():
-                    continue
-                p = np.stack([px[m], py[m]], 1).astype(float)
-                A, B, C, ar = a[m], b[m], c[m], area[m]
-                w0 = ((B[:, 0] - p[:, 0]) * (C[:, 1] - p[:, 1]) - (B[:, 1] - p[:, 1]) * (C[:, 0] - p[:, 0])) / ar
-                w1 = ((C[:, 0] - p[:, 0]) * (A[:, 1] - p[:, 1]) - (C[:, 1] - p[:, 1]) * (A[:, 0] - p[:, 0])) / ar
-                w2 = 1 - w0 - w1
-                inside = (w0 >= 0) & (w1 >= 0) & (w2 >= 0)
-                zz = tz[m]
-                inv = w0 / zz[:, 0] + w1 / zz[:, 1] + w2 / zz[:, 2]       # 1/z is affine on screen
-                cand_pix.append((py[m] * W + px[m])[inside])
-                cand_z.append(1.0 / inv[inside])
-                cand_lab.append(lab[m][inside])
-    pix, zs, labs = np.concatenate(cand_pix), np.concatenate(cand_z), np.concatenate(cand_lab)
-    np.minimum.at(depth, pix, zs)
-    win = zs <= depth[pix]
-    label[pix[win]] = labs[win]
-    return label.reshape(H, W), depth.reshape(H, W)
+    """Reference z-buffer (:func:`gcdts.geometry.rasterize`, numpy, pixel centres) of triangle
+    meshes [(vertices [N, 3] m, faces [F, 3], label per face [F])] → (label map [H, W], z-depth
+    [H, W], +inf background)."""
+    from gcdts.geometry import rasterize as zbuffer
+    verts = np.concatenate([m[0] for m in meshes])
+    offsets = np.cumsum([0] + [len(m[0]) for m in meshes[:-1]])
+    faces = np.concatenate([m[1] + o for m, o in zip(meshes, offsets)])
+    labels = np.concatenate([m[2] for m in meshes])
+    depth, fid = zbuffer(verts, faces, cam.K, cam.R, cam.t, cam.width, cam.height)
+    return np.where(fid >= 0, labels[np.maximum(fid, 0)], 0), depth
 
 
 # --------------------------------------------------------------------------------- fixtures
@@ -165,7 +136,7 @@ def test_every_output_file_of_a_real_sample(rendered):
     assert scene["sample"] == sid and scene["garment"]["source"].endswith(sid)
     assert scene["lighting"]["template"] in {"studio", "softbox", "overcast", "sun_sky"}
     assert scene["body"]["licence"] and scene["body"]["source"] == "gcd"
-    assert set(scene["timings"]["rgb_per_view"]) == set(VIEWS)
+    assert "timings" not in scene          # wall times vary: in the manifest, not in the sample
 
     g = read_ply(sd / "garment.ply")
     assert np.allclose(g.vertices, gs.sim_vertices / 100.0, atol=1e-6)
@@ -194,6 +165,7 @@ def test_every_output_file_of_a_real_sample(rendered):
     assert info["config"]["render"]["settings"]["resolution"] == RES
     rec = Manifest(out / "manifest.jsonl").latest(stage="render")[sid]
     assert rec["status"] == "done" and rec["source"].endswith(sid)
+    assert set(rec["timings"]["rgb_per_view"]) == set(VIEWS)
     files = sorted(str(p.relative_to(sd)) for p in sd.rglob("*") if p.is_file())
     assert sorted(rec["files"]) == files
     assert all(sha256_file(sd / f) == h for f, h in rec["files"].items())
@@ -271,6 +243,14 @@ def test_kill_minus_9_then_rerun_finishes_with_nothing_corrupt(tmp_path, gcd_sam
     again = decoded(samples / SMALL[0])
     for name in ref:
         assert np.array_equal(ref[name], again[name]), name
+    # ... and byte-identical: no file carries a time (no PNG text chunks, no EXR date header,
+    # timings in the manifest), so the manifest's hashes agree. scene.json names the garment's
+    # folder, which differs between the two runs; the first also wrote USD.
+    ref_files = Manifest(rendered[0] / "manifest.jsonl").latest(stage="render")[SMALL[0]]["files"]
+    again_files = latest[SMALL[0]]["files"]
+    same = [f for f in again_files if f.startswith("views/") or f in ("cameras.json", "garment.ply", "body.ply")]
+    assert len(same) >= 3 * len(VIEWS) + 3, sorted(again_files)
+    assert {f: again_files[f] for f in same} == {f: ref_files[f] for f in same}
 
 
 def test_rerun_skips_finished_samples_and_refuses_other_settings(rendered, cache):

@@ -7,7 +7,7 @@ import json
 import numpy as np
 import pytest
 
-from gcdts.render.camera import (PinholeCamera, Y_UP_TO_Z_UP, bbox_corners, direction,
+from gcdts.geometry.camera import (PinholeCamera, Y_UP_TO_Z_UP, bbox_corners, direction,
                                  fit_distance, intrinsics, look_at)
 from gcdts.render.config import RenderConfig
 from gcdts.render.rig import sample_views

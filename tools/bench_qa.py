@@ -1,10 +1,12 @@
 #!/usr/bin/env python
-"""Benchmark: ``gcdts qa`` on a dataset of N rendered, annotated samples (518² views).
+"""Benchmark: ``gcdts qa`` on a dataset of N distinct rendered, annotated samples (518² views).
 
-The 5 real GCD garments are rendered with the mock renderer (``gcdts.testing.fake_render``) and
-annotated in place; the dataset is then filled to N samples with hard-linked copies (synthetic
-copies are allowed by the issue; QA still reads and checks every file of every sample).
-Run at two sizes to show that memory does not grow with the dataset.
+Every sample is its own mock render (``gcdts.testing.fake_render``, numpy z-buffer) of one of
+the 5 real GCD garments, with its own camera azimuth (uniform ±40° around the four nominal
+views) and annotated with its own patch seed: no two samples share an image, a depth map or an
+annotation (the report's duplicate count says so). Run at two sizes to show that memory does
+not grow with the dataset. Real Cycles renders: ``tools/bench_qa_real.py`` (QA throughput on
+those, and the figures the thresholds rest on).
 
 Target (issue 6): 1,000 samples in under 5 minutes on 2 cores.
 Usage: python tools/bench_qa.py [--n 1000] [--small 250] [--workers 2] [--size 518]
@@ -22,32 +24,32 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 REPO = Path(__file__).resolve().parents[1]
 
 
-def build(root: Path, n: int, size: int, data: Path) -> None:
-    from click.testing import CliRunner
-
-    from gcdts.cli import main
+def build(root: Path, n: int, size: int, data: Path, seed: int = 0) -> None:
+    from gcdts.annotate.batch import Settings, annotate_dataset
     from gcdts.dataset import open_dataset
-    from gcdts.testing.fake_render import fake_rendered_dataset
+    from gcdts.testing.fake_render import fake_render
     src = sorted((data / "gcd" / "samples").glob("rand_*"))
-    fake_rendered_dataset(src, root, size=size)
-    r = CliRunner().invoke(main, ["annotate", str(root)])
-    assert r.exit_code == 0, r.output
-    ds = open_dataset(root)
-    base = ds.sample_ids()
-    for i in range(n - len(base)):
-        s = ds.sample_dir(base[i % len(base)])
-        d = ds.samples_dir / f"copy{i:06d}_{s.name}"
-        for p in s.rglob("*"):
-            t = d / p.relative_to(s)
-            if p.is_dir():
-                t.mkdir(parents=True, exist_ok=True)
-            else:
-                t.parent.mkdir(parents=True, exist_ok=True)
-                os.link(p, t)
-        ds.manifest.append({"id": d.name, "stage": "render", "status": "done", "seconds": {"render": 6.0}})
+    ds = open_dataset(root, create=True, config={"renderer": "fake", "resolution": size},
+                      stage="render")
+    rng = np.random.default_rng(seed)
+    for i in range(n):
+        garment = src[i % len(src)]
+        sid = f"{garment.name}_{i:06d}"
+        with ds.staging(sid) as tmp:
+            fake_render(garment, tmp / "s", size, yfov_deg=30.0,
+                        azimuth_offset_deg=float(rng.uniform(-40.0, 40.0)))
+            for p in (tmp / "s").iterdir():
+                p.rename(tmp / p.name)
+            (tmp / "s").rmdir()
+        ds.manifest.append({"id": sid, "stage": "render", "status": "done", "seconds": {"render": 1.0}})
+    ds.write_splits()
+    summary, _ = annotate_dataset(root, Settings(seed=seed))
+    assert not summary.failed, summary.failed
 
 
 def run(root: Path, workers: int) -> tuple[float, float]:
@@ -87,7 +89,8 @@ def main():
     for n, wall, rate, peak, _ in rows:
         print(f"| {n} | {wall:.1f} | {rate:.2f} | {peak:.0f} MB | "
               f"{'< 300 s' if n == args.n else ''} |")
-    print(f"\nworkers {args.workers}; load average {os.getloadavg()[0]:.2f}; "
+    print(f"\nbuild (mock render + annotate) {rows[-1][4]:.0f} s for {rows[-1][0]}; "
+          f"workers {args.workers}; load average {os.getloadavg()[0]:.2f}; "
           f"peak RSS ratio {rows[-1][3] / rows[0][3]:.2f} for {rows[-1][0] / rows[0][0]:.0f}× the samples")
 
 

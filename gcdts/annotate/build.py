@@ -46,8 +46,15 @@ class Annotation:
 def inputs_digest(files: dict, params: AnnotationParams) -> tuple[str, dict]:
     """sha256 over the annotator version, the parameters and every input file's content."""
     shas = {name: sha256_file(path) for name, path in sorted(files.items())}
-    blob = json.dumps({"params": params.to_dict(), "files": shas}, sort_keys=True).encode()
-    return hashlib.sha256(blob).hexdigest(), shas
+    return digest_of(params.to_dict(), shas), shas
+
+
+def digest_of(params: dict, shas: dict[str, str]) -> str:
+    """The inputs digest from ``annotation.json``'s ``params`` (annotator version included) and
+    the sha256 of every input by name: what :func:`inputs_digest` records, recomputable by QA
+    from the recorded parameters and the files as they are now."""
+    blob = json.dumps({"params": params, "files": dict(sorted(shas.items()))}, sort_keys=True).encode()
+    return hashlib.sha256(blob).hexdigest()
 
 
 def annotate(garment: Garment, params: AnnotationParams, views: list[View] | None = None) -> Annotation:

@@ -45,11 +45,17 @@ def curve_points(garment, topo: Topology, n: int = 50):
                                   "in 3D: its mesh vertices coincide", file=garment.files.get("mesh"),
                                   sample=garment.name) from None
         if eb >= 0:
-            other = garment.vertices[garment.chains[topo.edge_keys[eb]]]
+            key_b = topo.edge_keys[eb]
+            other = garment.vertices[garment.chains[key_b]]
             if topo.edge_reversed[eb]:
                 other = other[::-1]
             try:
                 gap[j] = float(np.max(np.linalg.norm(resample_polyline(other, n) - out[j], axis=1)))
             except ValueError:
-                gap[j] = np.inf
+                # side a has length but side b's mesh vertices coincide: no seam to compare
+                # (an infinite gap would only fail later, as a JSON error without a name)
+                raise AnnotationError(f"stitch {int(topo.curve_stitch[j])} (curve {j}): side b, "
+                                      f"panel {key_b[0]!r} edge {key_b[1]}, has zero length in 3D "
+                                      f"while side a (panel {key[0]!r} edge {key[1]}) does not",
+                                      file=garment.files.get("mesh"), sample=garment.name) from None
     return out, gap

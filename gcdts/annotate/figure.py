@@ -120,11 +120,10 @@ def draw(arrays: dict, meta: dict, out: str | Path, images: dict | None = None,
 
 
 def read_view_images(folder: str | Path, names: list[str]) -> dict:
-    from PIL import Image
+    from gcdts.io.images import read_rgb
     out = {}
     for n in names:
         p = Path(folder) / "views" / f"{n}.png"
         if p.is_file():
-            with Image.open(p) as im:
-                out[n] = np.asarray(im.convert("RGB"))
+            out[n] = read_rgb(p)
     return out

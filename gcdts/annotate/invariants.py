@@ -16,11 +16,13 @@ GATHER_RATIO = 1.02     # stitched 2D edges differing in length by more than 2% 
 STRETCH_RANGE = (0.6, 1.6)
 
 
-def corner_ends(a: dict, e: np.ndarray, at_end: bool) -> np.ndarray:
-    """3D point of edge ``e``'s start (``at_end`` False) or end corner, read off its curve."""
+def corner_ends(a: dict, e, at_end: bool) -> np.ndarray:
+    """3D point [..., 3] of edge(s) ``e``'s start (``at_end`` False) or end corner, read off
+    their curves."""
+    e = np.asarray(e)
     curve = a["curve_points"][a["edge_curve"][e]]
-    last = at_end != bool(a["edge_reversed"][e])
-    return curve[-1] if last else curve[0]
+    last = np.asarray(a["edge_reversed"][e], bool) != at_end
+    return np.where(last[..., None], curve[..., -1, :], curve[..., 0, :])
 
 
 def loop_gaps_2d(a: dict) -> np.ndarray:
@@ -29,26 +31,29 @@ def loop_gaps_2d(a: dict) -> np.ndarray:
     off = a["panel_loop_offsets"]
     loop = a["panel_loop"]
     pts = a["edge_points"].astype(np.float64)
-    out = np.empty(len(off) - 1)
+    out = np.zeros(len(off) - 1)
     for k in range(len(out)):
         ids = loop[off[k]:off[k + 1]]
+        if len(ids) == 0:
+            continue
         ends = pts[ids, -1]
         starts = pts[np.roll(ids, -1), 0]
-        out[k] = np.linalg.norm(ends - starts, axis=1).max() / (2.0 * a["panel_scale"][k])
+        size = max(2.0 * float(a["panel_scale"][k]), 1e-12)
+        out[k] = np.linalg.norm(ends - starts, axis=1).max() / size
     return out
 
 
 def corner_gaps_3d(a: dict) -> np.ndarray:
     """Per panel corner (edge e's end meets the next edge's start, all panels): the distance in
     metres between the two curves' endpoints at that corner → [E]."""
-    off = a["panel_loop_offsets"]
-    loop = a["panel_loop"]
-    gaps = []
+    off = np.asarray(a["panel_loop_offsets"])
+    loop = np.asarray(a["panel_loop"])
+    nxt = np.empty_like(loop)
     for k in range(len(off) - 1):
-        ids = loop[off[k]:off[k + 1]]
-        for e, f in zip(ids, np.roll(ids, -1)):
-            gaps.append(np.linalg.norm(corner_ends(a, e, True) - corner_ends(a, f, False)))
-    return np.asarray(gaps, np.float64)
+        nxt[off[k]:off[k + 1]] = np.roll(loop[off[k]:off[k + 1]], -1)
+    end = corner_ends(a, loop, True)
+    start = corner_ends(a, nxt, False)
+    return np.linalg.norm(end.astype(np.float64) - start, axis=-1)
 
 
 def edge_lengths_2d(a: dict) -> np.ndarray:

@@ -15,7 +15,8 @@ from pathlib import Path
 import numpy as np
 
 from gcdts.annotate.errors import AnnotationError
-from gcdts.geometry.camera import project_points
+from gcdts.geometry.camera import pixel_index, project_points
+from gcdts.io.images import read_depth
 
 DEPTH_TOL_M = 0.01     # a curve point counts as visible up to this far behind the depth map
 
@@ -29,47 +30,6 @@ class View:
     width: int
     height: int
     depth: np.ndarray    # [height, width] float32, metres, inf background
-
-
-def read_depth_exr(path: str | Path) -> np.ndarray:
-    """The "Z" channel of an EXR (or its only channel) → [H, W] float32."""
-    import OpenImageIO as oiio
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise AnnotationError(f"cannot open depth map: {oiio.geterror()}", file=path)
-    try:
-        spec = inp.spec()
-        names = list(spec.channelnames)
-        data = inp.read_image(format="float")
-    finally:
-        inp.close()
-    if data is None:
-        raise AnnotationError("cannot read depth map pixels", file=path)
-    data = np.asarray(data, np.float32).reshape(spec.height, spec.width, spec.nchannels)
-    pick = [i for i, n in enumerate(names) if n == "Z" or n.endswith(".Z")]
-    if pick:
-        return data[..., pick[0]]
-    if spec.nchannels == 1:
-        return data[..., 0]
-    raise AnnotationError(f"depth map has no 'Z' channel (channels: {', '.join(names)})", file=path)
-
-
-def write_depth_exr(path: str | Path, depth: np.ndarray) -> None:
-    """Write [H, W] float32 depth as a single-channel "Z" EXR (temporary file, then rename)."""
-    import os
-    import OpenImageIO as oiio
-    path = Path(path)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp.exr")
-    depth = np.ascontiguousarray(depth, np.float32)
-    spec = oiio.ImageSpec(depth.shape[1], depth.shape[0], 1, "float")
-    spec.channelnames = ("Z",)
-    spec.attribute("compression", "zip")
-    out = oiio.ImageOutput.create(str(tmp))
-    if out is None or not out.open(str(tmp), spec):
-        raise AnnotationError(f"cannot write EXR: {oiio.geterror()}", file=path)
-    out.write_image(depth[..., None])
-    out.close()
-    os.replace(tmp, path)
 
 
 def has_views(folder: str | Path) -> bool:
@@ -114,10 +74,14 @@ def read_views(folder: str | Path) -> list[View]:
         path = folder / "views" / f"{v['name']}_depth.exr"
         if not path.is_file():
             raise AnnotationError(f"missing depth map of view {v['name']!r}", file=path)
-        depth = read_depth_exr(path)
+        depth = read_depth(path)
         if depth.shape != (h, w):
             raise AnnotationError(f"depth map is {depth.shape[1]}×{depth.shape[0]}, camera says "
                                   f"{w}×{h}", file=path)
+        n_nan = int(np.isnan(depth).sum())
+        if n_nan:
+            # +inf is background; NaN is no depth at all: a corrupt view, never background
+            raise AnnotationError(f"depth map has {n_nan} NaN pixels (corrupt view)", file=path)
         if not (np.all(np.isfinite(K)) and np.all(np.isfinite(R)) and np.all(np.isfinite(t))):
             raise AnnotationError(f"view {v['name']!r}: non-finite camera", file=folder / "cameras.json")
         out.append(View(str(v["name"]), K, R, t, w, h, depth))
@@ -147,17 +111,17 @@ def visible(px: np.ndarray, z: np.ndarray, depth_map: np.ndarray, tol: float) ->
     must be in the image, in front of the camera and at most ``tol`` behind the depth of the
     pixel that contains it (background = infinitely far, so outline points stay visible).
 
-    Measured against exact ray casting on rendered GCD garments, the rule agrees on ~93% of
-    curve points at 200×200 px; every disagreement lies within a pixel of a depth discontinuity
-    (silhouettes, where a pixel centre samples a different surface than the point).
+    Measured against exact ray casting (garment + body triangles, 1 cm) on 25 real Cycles
+    renders at 518² (the 5 GCD samples and 20 built-in garments, four lighting templates;
+    ``tools/bench_qa_real.py``, docs/qa.md): the rule agrees on 96.9% of 58,800 curve points;
+    95% of the disagreements lie within a pixel of a depth jump of more than 5 cm or of the
+    background (silhouettes and occlusion edges, where the pixel centre sees another surface
+    than the point).
     """
     h, w = depth_map.shape
-    u, v = px[..., 0], px[..., 1]
+    i, j, inside = pixel_index(px, w, h)
     with np.errstate(invalid="ignore"):
-        inside = (z > 0) & (u >= -0.5) & (u < w - 0.5) & (v >= -0.5) & (v < h - 0.5)
-    # integer pixel centres: the pixel containing (u, v) is (round(u), round(v))
-    i = np.clip(np.floor(np.where(inside, u, 0.0) + 0.5).astype(np.int64), 0, w - 1)
-    j = np.clip(np.floor(np.where(inside, v, 0.0) + 0.5).astype(np.int64), 0, h - 1)
+        inside &= z > 0
     d = depth_map[j, i].astype(np.float64)
-    d = np.where(np.isnan(d), np.inf, d)
+    # NaN depth (refused by read_views) would compare false: never visible
     return inside & (z <= d + tol)

@@ -23,6 +23,10 @@ MAX_MEDIAN_BODY_CM = 3.0
 MAX_P99_BODY_CM = 60.0          # beyond: exploded / flung away
 INSIDE_TOL_CM = 0.05            # deeper than this counts as inside
 
+# The kind of each missed gate, recorded beside its message: drape recipes are chosen by kind
+# (gcdts.drape.pipeline.RECIPE_TARGETS), never by the wording of a message.
+FAILURE_KINDS = ("blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other")
+
 
 @dataclass
 class DrapeQuality:
@@ -36,11 +40,19 @@ class DrapeQuality:
     min_y_cm: float                 # lowest garment point (the floor is y = body min)
     body_min_y_cm: float
     finite: bool
-    failures: list[str] = field(default_factory=list)
+    failures: list[str] = field(default_factory=list)        # one message per missed gate
+    failure_kinds: list[str] = field(default_factory=list)   # its kind (FAILURE_KINDS), same order
 
     @property
     def ok(self) -> bool:
         return not self.failures
+
+    def fail(self, kind: str, message: str) -> None:
+        """Record a missed gate of ``kind`` (one of :data:`FAILURE_KINDS`)."""
+        if kind not in FAILURE_KINDS:
+            raise ValueError(f"unknown drape failure kind {kind!r} (known: {', '.join(FAILURE_KINDS)})")
+        self.failures.append(message)
+        self.failure_kinds.append(kind)
 
     def to_dict(self) -> dict:
         d = asdict(self)
@@ -141,7 +153,7 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
     finite = bool(np.all(np.isfinite(vertices)))
     if not finite:
         q = DrapeQuality(np.inf, 1.0, 0.0, 0.0, np.inf, np.inf, np.inf, -np.inf, body_min_y, False)
-        q.failures.append("non-finite vertex positions (simulation blew up)")
+        q.fail("blew up", "non-finite vertex positions (simulation blew up)")
         return q
     # Seam gap: spread of the copies of every original stitch vertex.
     st = orig_id < n_stitch
@@ -168,36 +180,21 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
                      float(np.median(ad)), float(np.percentile(ad, 99)), float(welded[:, 1].min()),
                      float(body_min_y), True)
     if gap >= MAX_SEAM_GAP_CM:
-        q.failures.append(f"seam gap {gap:.2f} cm >= {MAX_SEAM_GAP_CM} cm")
+        q.fail("seam", f"seam gap {gap:.2f} cm >= {MAX_SEAM_GAP_CM} cm")
     if inside >= MAX_INSIDE_FRACTION:
-        q.failures.append(f"{100 * inside:.2f}% of vertices inside the body (limit "
+        q.fail("inside", f"{100 * inside:.2f}% of vertices inside the body (limit "
                           f"{100 * MAX_INSIDE_FRACTION:.0f}%)")
     if ok < MIN_STRETCH_OK:
-        q.failures.append(f"only {100 * ok:.1f}% of edges within ±{100 * STRETCH_TOL:.0f}% of rest "
+        q.fail("stretch", f"only {100 * ok:.1f}% of edges within ±{100 * STRETCH_TOL:.0f}% of rest "
                           f"length (need {100 * MIN_STRETCH_OK:.0f}%; p5 {q.stretch_p5:.2f}, "
                           f"p95 {q.stretch_p95:.2f})")
     if q.median_body_cm >= MAX_MEDIAN_BODY_CM:
-        q.failures.append(f"median distance to the body {q.median_body_cm:.1f} cm >= "
+        q.fail("resting", f"median distance to the body {q.median_body_cm:.1f} cm >= "
                           f"{MAX_MEDIAN_BODY_CM} cm (not resting on the body)")
     if q.p99_body_cm >= MAX_P99_BODY_CM or q.min_y_cm < body_min_y - 1.0:
-        q.failures.append(f"garment fell or exploded (p99 distance to body {q.p99_body_cm:.0f} cm, "
+        q.fail("fell", f"garment fell or exploded (p99 distance to body {q.p99_body_cm:.0f} cm, "
                           f"lowest point {q.min_y_cm:.0f} cm vs floor {body_min_y:.0f} cm)")
     return q
-
-
-# What each failure message says, by its opening words (the messages above, and the pipeline's
-# "did not settle"): the kinds drape recipes are chosen by (gcdts.drape.pipeline).
-FAILURE_KINDS = (("non-finite", "blew up"), ("seam gap", "seam"), ("% of vertices inside", "inside"),
-                 ("of edges within", "stretch"), ("median distance to the body", "resting"),
-                 ("garment fell or exploded", "fell"), ("did not settle", "settle"))
-
-
-def failure_kinds(failures) -> set[str]:
-    """The kinds (``FAILURE_KINDS``) of a drape's failure messages; ``other`` for the rest."""
-    out = set()
-    for msg in failures:
-        out.add(next((kind for key, kind in FAILURE_KINDS if key in msg), "other"))
-    return out
 
 
 def chamfer(a: np.ndarray, b: np.ndarray) -> float:

@@ -14,7 +14,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcdts.drape.boxmesh import BoxMesh
-from gcdts.drape.metrics import BodySDF, DrapeQuality, failure_kinds, measure
+from gcdts.drape.metrics import BodySDF, DrapeQuality, measure
 from gcdts.errors import GcdtsError, PatternError
 from gcdts.pattern import pattern_edges
 from gcdts.pattern.curves import panel_areas
@@ -108,8 +108,8 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
     quality = measure(out, box.faces, box.uv2d, box.orig_id, box.n_stitch_vertices, sdf,
                       float(np.min(body_vertices[:, 1])))
     if not res.settled:
-        quality.failures.append(f"did not settle in {res.frames} frames (95th-percentile speed "
-                                f"{res.final_speed:.3f} m/s)")
+        quality.fail("settle", f"did not settle in {res.frames} frames (95th-percentile speed "
+                     f"{res.final_speed:.3f} m/s)")
     t2 = time.perf_counter()
     solver = {"name": f"newton-{cfg.solver}", "frames": res.frames, "settled": res.settled,
               "final_speed": res.final_speed, "config": cfg.to_dict(),
@@ -207,10 +207,11 @@ RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
 # (docs/benchmarks.md), at 4-10 min each
 DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
-# fix (gcdts.drape.metrics.failure_kinds). Measured on 100 GCD designs after a failed coarse-vbd
-# attempt (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled
-# drapes, none of 21 resting failures; snap rescued 5 of 21 resting failures and none of 18
-# stretch failures; strain limiting rescued stretch failures (limited-vbd 16 of 26 tried), the
+# fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
+# counts as "other"). Measured on 100 GCD designs after a failed coarse-vbd attempt
+# (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled drapes,
+# none of 21 resting failures; snap rescued 5 of 21 resting failures and none of 18 stretch
+# failures; strain limiting rescued stretch failures (limited-vbd 16 of 26 tried), the
 # softer, finer soft-vbd resting ones (5 of 22).
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other"},
@@ -275,15 +276,17 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
         except DrapeError as exc:
             # e.g. the 3 cm box mesh of coarse-vbd cannot be triangulated: the next recipe runs
             errors.append(exc)
-            attempts.append({"recipe": name, "ok": False, "failures": [str(exc)], "error": True})
+            attempts.append({"recipe": name, "ok": False, "failures": [str(exc)],
+                             "failure_kinds": ["other"], "error": True})
             missed.add("other")
             continue
         attempts.append({"recipe": name, "ok": r.ok, "failures": list(r.failures),
+                         "failure_kinds": list(r.quality.failure_kinds),
                          "frames": r.solver["frames"], "seconds": r.seconds.get("simulate")})
         results.append((len(attempts) - 1, r))
         if r.ok:
             break
-        missed |= failure_kinds(r.failures)
+        missed |= set(r.quality.failure_kinds)
     if not results:
         raise errors[0]
     i, kept = results[-1] if results[-1][1].ok else results[0]

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from gcdts.geometry.camera import world_to_camera
+from gcdts.geometry.camera import project_points
 
 _CHUNK = 2_000_000     # candidate pixels per batch (memory ≈ 100 bytes each)
 
@@ -27,12 +27,8 @@ def rasterize(vertices: np.ndarray, faces: np.ndarray, K: np.ndarray, R: np.ndar
     covering a pixel the nearest wins (ties: the lowest face index).
     """
     faces = np.asarray(faces, np.int64)
-    xc = world_to_camera(vertices, R, t)
-    z = xc[:, 2]
-    K = np.asarray(K, float)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = K[0, 0] * xc[:, 0] / z + K[0, 1] * xc[:, 1] / z + K[0, 2]
-        v = K[1, 1] * xc[:, 1] / z + K[1, 2]
+    px, z = project_points(vertices, K, R, t)
+    u, v = px[:, 0], px[:, 1]
     depth = np.full(width * height, np.inf)
     face_id = np.full(width * height, -1, np.int64)
     zf = z[faces]

@@ -1,4 +1,5 @@
-"""File formats: PLY and OBJ meshes read and written exactly (vertex order kept)."""
+"""File formats: PLY and OBJ meshes read and written exactly (vertex order kept); the dataset's
+images (PNG views and index maps, depth EXRs) in :mod:`gcdts.io.images`."""
 
 from gcdts.io.obj import ObjMesh, read_obj, write_obj
 from gcdts.io.ply import PlyMesh, read_ply, write_ply

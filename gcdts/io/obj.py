@@ -1,4 +1,4 @@
-"""Wavefront OBJ reading with numpy: positions, optional UVs per face corner, polygons fanned.
+"""Wavefront OBJ reading: positions, optional UVs per face corner, polygons fanned.
 
 Body meshes (GCD ``mean_all``: 23,752 vertices, no UVs; SMPL averages: quads with ``v/vt/vn``)
 keep their vertex order, which body segmentations index into.
@@ -44,6 +44,8 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
             f_lines.append(line[2:].split())
     if not v_lines:
         raise MeshError("no vertices ('v' lines)", file=path)
+    if not vt_lines and all(len(c) == 3 for c in f_lines):
+        return _checked(_trimesh_obj(text, path), None, None, path)
     try:
         verts = np.array([ln.split()[:3] for ln in v_lines], dtype=np.float64)
         uv = np.array([ln.split()[:2] for ln in vt_lines], dtype=np.float64) if vt_lines else None
@@ -63,10 +65,7 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
         raise MeshError(f"malformed face line {k + 1}: {exc}", file=path) from exc
     faces = np.asarray(faces, np.int64).reshape(-1, 3)
     faces = np.where(faces < 0, faces + len(verts), faces - 1)
-    if len(faces) and (faces.min() < 0 or faces.max() >= len(verts)):
-        raise MeshError(f"face index out of range ({len(verts)} vertices)", file=path)
-    if not np.all(np.isfinite(verts)):
-        raise MeshError("non-finite vertex coordinates", file=path)
+    _checked((verts, faces), None, None, path)
     fuv = None
     if has_uv:
         fuv = np.asarray(face_uv, np.int64).reshape(-1, 3)
@@ -75,6 +74,34 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
             fuv = None  # faces without vt indices: UVs unusable
             uv = None
     return ObjMesh(verts, faces, uv, fuv)
+
+
+def _trimesh_obj(text: str, path: str) -> tuple[np.ndarray, np.ndarray]:
+    """Positions and triangles of a UV-less, all-triangle OBJ with trimesh's parser, order
+    kept (``process=False, maintain_order=True``). Measured on GCD's body (23,752 vertices):
+    0.30 s instead of 1.0 s for the Python loop below, identical arrays (docs/bodies.md). With
+    UVs trimesh splits vertices at UV seams and drops the per-corner indices, so those files
+    take the loop."""
+    import io
+
+    import trimesh
+    try:
+        m = trimesh.load(io.StringIO(text), file_type="obj", process=False, maintain_order=True,
+                         skip_materials=True)
+    except Exception as exc:            # trimesh raises many kinds on a malformed file
+        raise MeshError(f"malformed OBJ: {type(exc).__name__}: {exc}", file=path) from None
+    if not isinstance(m, trimesh.Trimesh):
+        raise MeshError("OBJ holds no single triangle mesh", file=path)
+    return np.asarray(m.vertices, np.float64), np.asarray(m.faces, np.int64).reshape(-1, 3)
+
+
+def _checked(vf, uv, face_uv, path) -> ObjMesh:
+    verts, faces = vf
+    if len(faces) and (faces.min() < 0 or faces.max() >= len(verts)):
+        raise MeshError(f"face index out of range ({len(verts)} vertices)", file=path)
+    if not np.all(np.isfinite(verts)):
+        raise MeshError("non-finite vertex coordinates", file=path)
+    return ObjMesh(verts, faces, uv, face_uv)
 
 
 def write_obj(path: str | os.PathLike, vertices: np.ndarray, faces: np.ndarray,

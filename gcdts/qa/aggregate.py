@@ -213,7 +213,9 @@ class ManifestSummary:
         self.seconds: dict[str, Stat] = defaultdict(Stat)
         self.span: dict[str, list[float]] = {}
         self.reasons: dict[tuple[str, str, str], list] = {}
-        self.failed_ids: dict[str, list[str]] = defaultdict(list)
+        # id → [(stage, "type: message")] of every stage whose last attempt failed (all of
+        # them: a sample whose folder is still there from an earlier run is an error too)
+        self.failed: dict[str, list[tuple[str, str]]] = defaultdict(list)
         for (sid, stage), (status, total, t, err) in latest.items():
             self.stages[stage][status] += 1
             if status == "done":
@@ -224,13 +226,12 @@ class ManifestSummary:
                     self.span[stage] = [min(lo, t), max(hi, t)]
             elif status == "failed":
                 etype, msg = err or ("?", "?")
+                self.failed[sid].append((stage, f"{etype or '?'}: {msg or '?'}"))
                 key = (stage, etype or "?", _reason_key(msg or ""))
                 entry = self.reasons.setdefault(key, [0, []])
                 entry[0] += 1
                 if len(entry[1]) < 5:
                     entry[1].append(sid)
-                if len(self.failed_ids[stage]) < 1000:
-                    self.failed_ids[stage].append(sid)
 
     def throughput(self, stage: str) -> dict:
         s = self.seconds.get(stage)

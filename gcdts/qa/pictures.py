@@ -105,6 +105,8 @@ def contact_sheet(folder: str | Path, caption: str = "") -> bytes | None:
     """The four views side by side, visible annotation curves overlaid (one colour per curve,
     hidden points left out), as JPEG bytes; None when the sample has no views."""
     from PIL import Image, ImageDraw
+
+    from gcdts.io.images import ImageError, read_rgb
     folder = Path(folder)
     cams_path = folder / "cameras.json"
     if not cams_path.is_file():
@@ -122,8 +124,10 @@ def contact_sheet(folder: str | Path, caption: str = "") -> bytes | None:
         path = folder / "views" / f"{cam['name']}.png"
         if not path.is_file():
             continue
-        with Image.open(path) as im:
-            im = im.convert("RGB")
+        try:
+            im = Image.fromarray(read_rgb(path))
+        except ImageError:
+            continue                     # a broken view is flagged by the checks, not drawn
         W, H = im.size
         s = SHEET_VIEW_PX / max(W, H)
         im = im.resize((max(1, round(W * s)), max(1, round(H * s))), Image.BILINEAR)

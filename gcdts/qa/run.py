@@ -83,6 +83,10 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     try:
         results = pool.map(_check_one, jobs, chunksize=4) if pool else map(_check_one, jobs)
         for r in results:
+            for stage, reason in man.failed.get(r["id"], ()):
+                r["flags"].append({"check": "failed", "severity": "error", "message":
+                                   f"the last {stage} attempt failed, the files are an older "
+                                   f"result's: {reason[:300]}"})
             agg.add(r)
             sev = {f["severity"] for f in r["flags"]}
             n_err += "error" in sev
@@ -98,12 +102,12 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
             bar.close()
         tmp.close()
     failed_total = sum(c.get("failed", 0) for c in man.stages.values())
-    failed_ids = sorted({i for ids_ in man.failed_ids.values() for i in ids_} - set(ds.sample_ids()))
+    failed_ids = sorted(set(man.failed) - set(ds.sample_ids()))
     n_err += len(failed_ids)
     summary = _summary(ds, info, man, agg, th, n_total, len(ids), n_err, n_warn, failed_total,
                        time.time() - t0)
     parts = _sections(ds, summary, man, agg, th, info)
-    failed_stage = [(sid, next((st for st, l in man.failed_ids.items() if sid in l), "?")) for sid in failed_ids]
+    failed_stage = [(sid, man.failed[sid][0][0]) for sid in failed_ids]
     parts["flagged"] = flagged_table(tmp.name, failed_stage)
     # qa.json: summary, then the per-sample flags streamed from the temporary file.
     qa_tmp = out_dir / ".qa.json.tmp"
@@ -283,7 +287,9 @@ def _sections(ds, s, man, agg, th, info) -> dict[str, str]:
                        ["sample", "view", "identical to sample", "view"]) if dup["count"]
                       else "<p class=ok>no exact duplicate images</p>"))
     names = {"loop_closure_rel": "2D loop closure gap / panel size", "corner_gap_m": "3D corner gap (m)",
-             "edge_length_rel": "2D edge length vs spec (relative)",
+             "edge_length_rel": "2D edge points' length vs the spec's exact length (relative)",
+             "edge_end_rel": "2D edge ends vs the spec's vertices (/ edge length)",
+             "edge_length_field_rel": "edge_length field vs the spec's exact length (relative)",
              "seam_ratio_rel": "stitched edges vs spec length ratio (relative)",
              "stretch_min": "min curve stretch (3D / 2D)", "stretch_max": "max curve stretch (3D / 2D)",
              "gathered_seams": "gathered seams per garment"}

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from gcdts.dataset.store import VIEWS, atomic_write_json, open_dataset, sha256_file
+from gcdts.io.images import read_rgb, write_png
 from gcdts.render.config import RenderConfig
 from gcdts.render.outputs import write_cameras, write_geometry, write_usd
 from gcdts.render.scene import build_geometry, describe_scene
@@ -29,11 +30,9 @@ STAGE = "render"
 def image_stats(views_dir: Path) -> dict:
     """Per-channel sums over the RGB views (values in [0, 1]): ``{"n", "sum", "sumsq"}``, so
     means and stds over any set of samples can be combined exactly."""
-    from PIL import Image
     n, s, sq = 0, np.zeros(3), np.zeros(3)
     for view in VIEWS:
-        with Image.open(views_dir / f"{view}.png") as im:
-            a = np.asarray(im.convert("RGB"), np.float64).reshape(-1, 3) / 255.0
+        a = read_rgb(views_dir / f"{view}.png").astype(np.float64).reshape(-1, 3) / 255.0
         n += len(a)
         s += a.sum(axis=0)
         sq += (a * a).sum(axis=0)
@@ -55,7 +54,7 @@ def _skin_params(d: dict) -> SkinParams:
 def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: RenderConfig,
                   threads: int = 1) -> dict:
     """Render ``garment_dir`` into ``dataset_root/samples/<id>``; returns the manifest fields
-    (``seconds``, ``files``, ``image_stats``, ``source``, ``body``)."""
+    (``seconds``, ``files``, ``image_stats``, ``timings`` per view, ``source``, ``body``)."""
     t0 = time.perf_counter()
     seconds = {}
     subject = load_subject(garment_dir, config.body_dirs)
@@ -76,12 +75,11 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
         if skin["kind"] == "user_map":
             check_image(skin["albedo"], "body albedo map")
         elif skin["kind"] == "skin_map":
-            from PIL import Image
             from gcdts.textures.noise import to_u8
             img = skin_albedo_map(subject.body_vertices, subject.body_faces, subject.body_uv,
                                   subject.body_face_uv, _skin_params(skin["skin"]), skin["size"])
             path = Path(scratch) / "skin_albedo.png"
-            Image.fromarray(to_u8(img)).save(path)
+            write_png(path, to_u8(img))
             runtime["materials"]["skin"]["albedo"] = str(path)
         else:
             colours = skin_vertex_colours(subject.body_vertices, subject.body_faces,
@@ -96,9 +94,11 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
             timings = render_views(runtime, geometry, tmp / "views", threads)
             seconds["render"] = time.perf_counter() - t
             t = time.perf_counter()
-            scene["timings"] = {"build": timings["build"], "rgb_per_view": timings["rgb"],
-                                "cycles_per_view": timings.get("cycles", {}),
-                                "data_per_view": timings["data"], "threads": int(threads)}
+            # Wall times go to the manifest, not scene.json: a sample's files are the same
+            # bytes for the same inputs and seed, so their hashes are reproducible.
+            view_timings = {"build": timings["build"], "rgb_per_view": timings["rgb"],
+                            "cycles_per_view": timings.get("cycles", {}),
+                            "data_per_view": timings["data"], "threads": int(threads)}
             write_cameras(tmp / "cameras.json", scene)
             write_geometry(tmp, subject)
             if config.usd:
@@ -109,7 +109,7 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
             seconds["write"] = time.perf_counter() - t
             seconds["total"] = time.perf_counter() - t0
     return {"source": str(Path(garment_dir)), "seconds": {k: round(v, 3) for k, v in seconds.items()},
-            "files": files, "image_stats": stats,
+            "files": files, "image_stats": stats, "timings": view_timings,
             "body": {"source": scene["body"]["source"], "licence": scene["body"]["licence"],
                      "appearance": scene["body"]["appearance"]["kind"]},
             "warnings": scene["garment"]["warnings"]}

@@ -6,7 +6,7 @@ from __future__ import annotations
 import numpy as np
 
 from gcdts.dataset.store import VIEWS
-from gcdts.render.camera import PinholeCamera, direction, fit_distance, intrinsics, look_at
+from gcdts.geometry.camera import PinholeCamera, direction, fit_distance, intrinsics, look_at
 from gcdts.render.template import Template, draw
 
 

@@ -21,47 +21,37 @@ CM = 0.01
 AZIMUTH = {"front": 0.0, "back": 180.0, "left": 90.0, "right": -90.0}
 
 
-def _look_at(eye, target):
-    fwd = target - eye
-    fwd = fwd / np.linalg.norm(fwd)
-    right = np.cross(fwd, [0.0, 1.0, 0.0])
-    right /= np.linalg.norm(right)
-    down = np.cross(fwd, right)
-    R = np.stack([right, down, fwd])
-    return R, -R @ eye
-
-
 def fake_cameras(lo: np.ndarray, hi: np.ndarray, size: int, yfov_deg: float = 30.0,
-                 distance: float | None = None):
+                 distance: float | None = None, azimuth_offset_deg: float = 0.0):
     """Four OpenCV cameras (integer pixel centres) looking at the centre of the box [lo, hi]
-    (metres), from ``distance`` or far enough to frame the whole box."""
+    (metres), from ``distance`` or far enough to frame the whole box, each turned by
+    ``azimuth_offset_deg`` from its nominal azimuth."""
+    from gcdts.geometry.camera import direction, intrinsics_from_fov, look_at
     center = (lo + hi) / 2.0
     radius = float(np.linalg.norm(hi - lo)) / 2.0
     dist = distance or 1.15 * radius / np.tan(np.radians(yfov_deg) / 2.0)
-    f = 0.5 * size / np.tan(np.radians(yfov_deg) / 2.0)
-    K = np.array([[f, 0.0, (size - 1) / 2.0], [0.0, f, (size - 1) / 2.0], [0.0, 0.0, 1.0]])
+    K = intrinsics_from_fov(size, size, yfov_deg)
     cams = []
     for name in VIEWS:
-        az = np.radians(AZIMUTH[name])
-        eye = center + dist * np.array([np.sin(az), 0.0, np.cos(az)])
-        R, t = _look_at(eye, center)
+        az = AZIMUTH[name] + azimuth_offset_deg
+        R, t = look_at(center + dist * direction(az, 0.0), center)
         cams.append({"name": name, "K": K.tolist(), "R": R.tolist(), "t": t.tolist(),
-                     "width": size, "height": size, "jitter": {"azimuth_deg": AZIMUTH[name],
+                     "width": size, "height": size, "jitter": {"azimuth_deg": az,
                                                                "distance_m": dist}})
     return cams
 
 
 def fake_render(garment_folder: str | Path, out_sample: str | Path, size: int = 96,
                 colour=(0.55, 0.25, 0.2), body_obj: str | Path | None = None,
-                yfov_deg: float = 30.0, distance: float | None = None) -> Path:
+                yfov_deg: float = 30.0, distance: float | None = None,
+                azimuth_offset_deg: float = 0.0) -> Path:
     """Write ``out_sample`` (a new folder) as a rendered sample of the GCD-format garment, on
-    ``body_obj`` or the body the sample names (garment alone when neither exists)."""
-    from PIL import Image
-
-    from gcdts.annotate.views import write_depth_exr
+    ``body_obj`` or the body the sample names (garment alone when neither exists); the four
+    cameras turned by ``azimuth_offset_deg``."""
     from gcdts.gcd import find_body_mesh, read_body, read_sample
     from gcdts.geometry.raster import rasterize
     from gcdts.io import write_ply
+    from gcdts.io.images import write_depth, write_index_png, write_png
 
     s = read_sample(garment_folder)
     out = Path(out_sample)
@@ -85,7 +75,7 @@ def fake_render(garment_folder: str | Path, out_sample: str | Path, size: int = 
     base = np.where((face_label >= 2)[:, None], np.asarray(colour)[None] * stripe[:, None],
                     np.array([[0.8, 0.62, 0.5]]))
     lo, hi = (gv.min(axis=0), gv.max(axis=0)) if distance else (verts.min(axis=0), verts.max(axis=0))
-    cams = fake_cameras(lo, hi, size, yfov_deg, distance)
+    cams = fake_cameras(lo, hi, size, yfov_deg, distance, azimuth_offset_deg)
     for cam in cams:
         K, R, t = (np.asarray(cam[k]) for k in ("K", "R", "t"))
         depth, fid = rasterize(verts, faces, K, R, t, size, size)
@@ -96,9 +86,9 @@ def fake_render(garment_folder: str | Path, out_sample: str | Path, size: int = 
         shade = np.abs(normals @ view_dir)
         rgb = np.ones((size, size, 3))
         rgb[hit] = base[fid[hit]] * (0.35 + 0.65 * shade[fid[hit], None])
-        Image.fromarray((rgb * 255).round().astype(np.uint8)).save(out / "views" / f"{cam['name']}.png")
-        Image.fromarray(labels).save(out / "views" / f"{cam['name']}_panels.png")
-        write_depth_exr(out / "views" / f"{cam['name']}_depth.exr", depth.astype(np.float32))
+        write_png(out / "views" / f"{cam['name']}.png", (rgb * 255).round().astype(np.uint8))
+        write_index_png(out / "views" / f"{cam['name']}_panels.png", labels)
+        write_depth(out / "views" / f"{cam['name']}_depth.exr", depth)
     (out / "cameras.json").write_text(json.dumps({"views": cams}, indent=1))
     scene = {"garment": {"source": str(s.folder), "name": s.name},
              "body": {"source": "gcd", "name": body_path.stem if body_path else None},

@@ -81,11 +81,9 @@ def cache_root(explicit: str | os.PathLike | None = None) -> Path:
 
 
 def _save_png(path: Path, arr: np.ndarray) -> None:
-    from PIL import Image
+    from gcdts.io.images import write_png
     from gcdts.textures.noise import to_u8
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    Image.fromarray(to_u8(arr)).save(tmp, format="PNG", compress_level=6)
-    os.replace(tmp, path)       # concurrent workers write identical bytes: last rename wins
+    write_png(path, to_u8(arr))     # concurrent workers write identical bytes: last rename wins
 
 
 def builtin_set(kind: str, variant: int, cache: Path, size: int = 512) -> TextureSet:

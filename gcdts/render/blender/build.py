@@ -12,7 +12,7 @@ import math
 import numpy as np
 
 from gcdts.render.blender import BlenderError, import_bpy
-from gcdts.render.camera import Y_UP_TO_Z_UP
+from gcdts.geometry.camera import Y_UP_TO_Z_UP
 from gcdts.render.geometry import MeshPart
 
 bpy = import_bpy()

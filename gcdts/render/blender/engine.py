@@ -16,14 +16,13 @@ between renders; only the camera changes):
 
 from __future__ import annotations
 
-import math
-import os
 import tempfile
 import time
 from pathlib import Path
 
 import numpy as np
 
+from gcdts.io import images
 from gcdts.render.blender import BlenderError, import_bpy
 from gcdts.render.blender import build
 from gcdts.render.geometry import RenderGeometry
@@ -113,26 +112,6 @@ def _data_compositor(directory: str):
     ng.links.new(rl.outputs["Object Index"], fo.inputs["index"])
 
 
-def _read_parts(path: Path) -> dict[str, np.ndarray]:
-    """Every part of a multilayer EXR → {part name: [H, W] float32}."""
-    import OpenImageIO as oiio
-    inp = oiio.ImageInput.open(str(path))
-    if inp is None:
-        raise BlenderError(f"cannot read the pass EXR: {oiio.geterror()}", file=path)
-    out = {}
-    try:
-        k = 0
-        while inp.seek_subimage(k, 0):
-            spec = inp.spec()
-            name = spec.getattribute("name") or f"part{k}"
-            px = inp.read_image(k, 0, 0, spec.nchannels, "float")
-            out[name.lower()] = np.asarray(px).reshape(spec.height, spec.width, spec.nchannels)[..., 0]
-            k += 1
-    finally:
-        inp.close()
-    return out
-
-
 def _pick(parts: dict, key: str) -> np.ndarray:
     for name, arr in parts.items():
         if key in name:
@@ -144,13 +123,12 @@ def read_rgb(path: Path) -> np.ndarray:
     """Blender's PNG → ([H, W, 3] uint8, Cycles' own timings {"render", "synchronization",
     "total"} in s). The metadata is not kept: Cycles adds these times as text chunks even with
     every stamp off, so the bytes would differ between identical renders."""
-    from PIL import Image
     if not path.is_file():
         raise BlenderError("Blender did not write the RGB image", file=path)
-    with Image.open(path) as im:
-        times = {k.rsplit(".", 1)[1].replace("_time", ""): _seconds(v) for k, v in im.info.items()
-                 if k.startswith("cycles.") and k.endswith("_time")}
-        return np.asarray(im.convert("RGB")), times
+    rgb, info = images.read_rgb(path, with_info=True)
+    times = {k.rsplit(".", 1)[1].replace("_time", ""): _seconds(v) for k, v in info.items()
+             if k.startswith("cycles.") and k.endswith("_time")}
+    return rgb, times
 
 
 def _seconds(text: str) -> float | None:
@@ -175,42 +153,6 @@ def snap_background(rgb: np.ndarray, index: np.ndarray, background: list) -> np.
     out = rgb.copy()
     out[far] = np.round(linear_to_srgb(np.asarray(background, float)) * 255).astype(np.uint8)
     return out
-
-
-def write_rgb_png(path: Path, rgb: np.ndarray) -> None:
-    from PIL import Image
-    from gcdts.dataset.store import atomic_write_bytes
-    import io
-    buf = io.BytesIO()
-    Image.fromarray(rgb).save(buf, format="PNG", compress_level=6)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def write_index_png(path: Path, index: np.ndarray) -> None:
-    from PIL import Image
-    from gcdts.dataset.store import atomic_write_bytes
-    import io
-    buf = io.BytesIO()
-    Image.fromarray(index.astype(np.uint16)).save(buf, format="PNG", compress_level=6)
-    atomic_write_bytes(path, buf.getvalue())
-
-
-def write_depth_exr(path: Path, depth: np.ndarray) -> None:
-    """float32 single-channel EXR, channel "Z" (metres; +inf = background)."""
-    import OpenImageIO as oiio
-    h, w = depth.shape
-    spec = oiio.ImageSpec(w, h, 1, "float")
-    spec.channelnames = ("Z",)
-    spec.attribute("compression", "zip")
-    tmp = path.with_name(f".{path.name}.tmp.exr")
-    out = oiio.ImageOutput.create(str(tmp))
-    if out is None or not out.open(str(tmp), spec):
-        raise BlenderError(f"cannot write EXR: {oiio.geterror()}", file=path)
-    ok = out.write_image(np.ascontiguousarray(depth[..., None], np.float32))   # [H, W, C]: a 2D array is misread
-    out.close()
-    if not ok:
-        raise BlenderError(f"cannot write EXR: {oiio.geterror()}", file=path)
-    os.replace(tmp, path)
 
 
 def build_scene(scene_desc: dict, geometry: RenderGeometry, threads: int) -> list:
@@ -273,16 +215,16 @@ def render_views(scene_desc: dict, geometry: RenderGeometry, views_dir: Path, th
             files = sorted(Path(tmp).glob("*.exr"))
             if len(files) != 1:
                 raise BlenderError(f"expected one pass EXR, found {[f.name for f in files]}", file=tmp)
-            parts = _read_parts(files[0])
+            parts = images.read_exr_parts(files[0])
             depth = _pick(parts, "depth").astype(np.float32)
             index = np.rint(_pick(parts, "index")).astype(np.int64)
             depth[depth >= BACKGROUND_DEPTH] = np.inf
             if index.min() < 0 or index.max() > 65535:
                 raise BlenderError(f"index pass out of range [{index.min()}, {index.max()}]")
-            write_index_png(views_dir / f"{view['name']}_panels.png", index)
-            write_rgb_png(views_dir / f"{view['name']}.png",
-                          snap_background(rgb[view["name"]], index, scene_desc["lighting"]["background"]))
-            write_depth_exr(views_dir / f"{view['name']}_depth.exr", depth)
+            images.write_index_png(views_dir / f"{view['name']}_panels.png", index)
+            images.write_png(views_dir / f"{view['name']}.png",
+                             snap_background(rgb[view["name"]], index, scene_desc["lighting"]["background"]))
+            images.write_depth(views_dir / f"{view['name']}_depth.exr", depth)
             timings["data"][view["name"]] = time.perf_counter() - t
             timings.setdefault("data_cpu", {})[view["name"]] = time.process_time() - cpu
     timings["total"] = time.perf_counter() - t0

@@ -1,0 +1,134 @@
+"""Reproducible installs and honest tooling: ``constraints.txt`` pins every dependency inside
+pyproject's bounds and ``make install`` uses it; ``make bench`` runs every benchmark with
+arguments its parser accepts (it used to exit 2 at ``bench_drape.py``, which needs a
+subcommand)."""
+
+from __future__ import annotations
+
+import re
+import subprocess
+import sys
+import tomllib
+from importlib import metadata
+from pathlib import Path
+
+import pytest
+from packaging.requirements import Requirement
+from packaging.specifiers import SpecifierSet
+from packaging.utils import canonicalize_name
+
+REPO = Path(__file__).resolve().parents[1]
+
+
+def _recipe(target: str) -> list[str]:
+    """The command lines of a Makefile target's recipe (tab-indented lines after ``target:``)."""
+    lines = (REPO / "Makefile").read_text().splitlines()
+    start = next(i for i, ln in enumerate(lines) if re.match(rf"^{re.escape(target)}:", ln))
+    out = []
+    for ln in lines[start + 1:]:
+        if not ln.startswith("\t"):
+            break
+        out.append(ln.strip())
+    return out
+
+
+def _pins() -> dict[str, str]:
+    pins = {}
+    for ln in (REPO / "constraints.txt").read_text().splitlines():
+        ln = ln.split("#", 1)[0].strip()
+        if ln:
+            name, _, version = ln.partition("==")
+            assert version, f"constraints.txt: {ln!r} is not an exact pin"
+            pins[canonicalize_name(name)] = version
+    return pins
+
+
+def _requirements() -> list[Requirement]:
+    """Every requirement ``pip install -e '.[all]'`` resolves from pyproject.toml."""
+    proj = tomllib.loads((REPO / "pyproject.toml").read_text())["project"]
+    extras = proj["optional-dependencies"]
+    reqs = [Requirement(r) for r in proj["dependencies"]]
+    todo, seen = ["all"], set()
+    while todo:
+        e = todo.pop()
+        if e in seen:
+            continue
+        seen.add(e)
+        for r in map(Requirement, extras[e]):
+            if canonicalize_name(r.name) == canonicalize_name(proj["name"]):
+                todo += sorted(r.extras)
+            else:
+                reqs.append(r)
+    return reqs
+
+
+def test_constraints_pin_every_dependency_inside_pyprojects_bounds():
+    pins = _pins()
+    reqs = _requirements()
+    assert len(reqs) >= 10
+    for r in reqs:
+        name = canonicalize_name(r.name)
+        assert name in pins, f"{r.name} is not pinned in constraints.txt"
+        assert r.specifier.contains(pins[name], prereleases=True), (str(r), pins[name])
+    # a known API break is bounded: the code is written for OpenImageIO 3
+    oiio = next(r for r in reqs if canonicalize_name(r.name) == "openimageio")
+    assert not oiio.specifier.contains("2.5.0") and not oiio.specifier.contains("4.0.0"), oiio
+    assert "mapbox-earcut" not in {canonicalize_name(r.name) for r in reqs}   # never imported
+
+
+def test_make_install_passes_the_constraints_to_every_pip_install():
+    installs = [c for c in _recipe("$(STAMP)") if "pip install" in c]
+    assert len(installs) >= 3
+    for cmd in installs:
+        assert "-c $(CONSTRAINTS)" in cmd, cmd
+    assert re.search(r"^CONSTRAINTS\s*:?=\s*constraints\.txt\s*$", (REPO / "Makefile").read_text(), re.M)
+
+
+def test_the_installed_environment_is_the_pinned_one():
+    """What the tests run on is what constraints.txt says (torch's local ``+cpu`` tag allowed)."""
+    wrong = []
+    for name, version in _pins().items():
+        try:
+            have = metadata.version(name)
+        except metadata.PackageNotFoundError:
+            continue                     # pip / setuptools of another interpreter, say
+        if not SpecifierSet(f"=={version}").contains(have, prereleases=True):
+            wrong.append(f"{name} {have} (pinned {version})")
+    assert not wrong, wrong
+
+
+_PARSE_ONLY = """
+import argparse, runpy, sys
+parse = argparse.ArgumentParser.parse_args
+def parse_only(self, *a, **k):
+    ns = parse(self, *a, **k)        # exits 2 on a bad or missing argument, as `make bench` would
+    print("PARSED", sorted(vars(ns)))
+    raise SystemExit(0)
+argparse.ArgumentParser.parse_args = parse_only
+sys.argv = sys.argv[1:]
+runpy.run_path(sys.argv[0], run_name="__main__")
+"""
+
+
+def _bench_lines():
+    lines = [c for c in _recipe("bench") if "tools/bench_" in c]
+    return [c.split("tools/", 1)[1] for c in lines]
+
+
+def test_make_bench_runs_every_benchmark():
+    ran = {c.split()[0] for c in _bench_lines()}
+    assert ran == {p.name for p in (REPO / "tools").glob("bench_*.py")}
+
+
+@pytest.mark.parametrize("line", _bench_lines(), ids=lambda c: c.split()[0])
+def test_each_make_bench_line_parses_its_arguments(line, tmp_path):
+    """Run each benchmark's own argument parser on the Makefile's arguments (and nothing else):
+    exit 0 and the parsed names printed, where ``bench_drape.py`` alone would exit 2."""
+    script, *args = line.replace("$(BENCH_OUT)", str(tmp_path)).split()
+    res = subprocess.run([sys.executable, "-c", _PARSE_ONLY, str(REPO / "tools" / script), *args],
+                         capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert res.returncode == 0 and "PARSED" in res.stdout, res.stdout + res.stderr
+    if script == "bench_drape.py":
+        bare = subprocess.run([sys.executable, "-c", _PARSE_ONLY, str(REPO / "tools" / script)],
+                              capture_output=True, text=True, cwd=REPO, timeout=300)
+        assert bare.returncode == 2       # the defect this guards against: no subcommand
