@@ -474,10 +474,14 @@ def close_loop(edges: np.ndarray, bad_edge_ratio: float = RefineConfig.bad_edge_
        sends its start to v_{k−1} and its end to v_k, v_j = (end_j + start_{j+1})/2. When |a|
        falls outside ``scale_clamp`` it is clamped, the rotation kept, and b set by least squares
        on the two endpoints (b = ((v_{k−1} + v_k) − a(start + end))/2): the closest landing with
-       that scale, the joint then stays open. An edge with (near) coincident endpoints cannot be
-       mapped that way: it is only translated (a = 1, same least squares). Endpoints of mapped
-       (unclamped) edges are set to the joints exactly, so consecutive edges share their joint
-       bit for bit. E < 2 is returned unchanged.
+       that scale. An edge with (near) coincident endpoints cannot be mapped that way: it is
+       only translated (a = 1, same least squares).
+    3. Such an edge (clamped or degenerate) still misses its joints by r₀ at the start and r₁
+       at the end; the residual is spread along the edge, point i moving by (1 − wᵢ)·r₀ + wᵢ·r₁
+       with wᵢ its arc-length fraction, so it lands on both joints with its shape bent as little
+       as a linear ramp allows. Every endpoint is then set to its joint exactly, so consecutive
+       edges share their joint bit for bit and every loop closes: a sewing pattern needs closed
+       panels. E < 2 is returned unchanged.
     """
     e = np.array(edges, dtype=float)
     E, n = e.shape[:2]
@@ -509,9 +513,19 @@ def close_loop(edges: np.ndarray, bad_edge_ratio: float = RefineConfig.bad_edge_
     a[~ok] = 1.0
     b = np.where(exact, q0 - a * p0, ((q0 + q1) - a * (p0 + p1)) / 2)
     z = a[:, None] * z + b[:, None]
+    loose = np.flatnonzero(~exact)
+    if loose.size:
+        seg = np.abs(np.diff(z[loose], axis=1))                  # [L, n-1]
+        cum = np.concatenate([np.zeros((len(loose), 1)), np.cumsum(seg, axis=1)], axis=1)
+        tot = cum[:, -1:]
+        w = np.where(tot > 1e-12, cum / np.where(tot > 1e-12, tot, 1.0),
+                     np.linspace(0.0, 1.0, n)[None])
+        r0 = q0[loose] - z[loose, 0]
+        r1 = q1[loose] - z[loose, -1]
+        z[loose] += (1 - w) * r0[:, None] + w * r1[:, None]
     out = np.stack([z.real, z.imag], -1)
-    out[exact, 0] = np.stack([q0.real, q0.imag], -1)[exact]
-    out[exact, -1] = np.stack([q1.real, q1.imag], -1)[exact]
+    out[:, 0] = np.stack([q0.real, q0.imag], -1)
+    out[:, -1] = np.stack([q1.real, q1.imag], -1)
     return out
 
 

@@ -161,6 +161,11 @@ BAD = [
      "radius must be positive", "panels.front.edges[2].curvature"),
     ("zero area", lambda: spec(pattern__panels__back__vertices=[[0, 0], [40, 0], [80, 0], [20, 0]]),
      "zero area", "panels.back"),
+    ("self-crossing", lambda: spec(pattern__panels__back__vertices=[[0, 0], [40, 50], [40, 0], [0, 30]]),
+     "panel outline crosses itself", "panels.back"),
+    ("curve crossing its panel", lambda: spec(pattern__panels__back__edges__0={
+        "endpoints": [0, 1], "curvature": {"type": "quadratic", "params": [[0.5, 3.0]]}}),
+     "panel outline crosses itself", "panels.back"),
 ]
 
 

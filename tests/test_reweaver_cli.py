@@ -131,8 +131,19 @@ def test_export_of_a_prediction_drops_only_the_panels_a_pattern_cannot_hold(tiny
     broken[0] += 0.5                                    # its loop no longer closes
     g.panels[1] = Panel(broken, g.panels[1].curves, g.panels[1].scale)
     g.panels[2] = Panel(g.panels[2].edges[:1], g.panels[2].curves[:1], g.panels[2].scale)
+    # panel 3: its first edge bulges inwards right across the panel (ends kept: the loop closes)
+    crossed = g.panels[3].edges.copy()
+    e0 = crossed[0]
+    chord = e0[-1] - e0[0]
+    normal = np.array([-chord[1], chord[0]]) / np.linalg.norm(chord)
+    if normal @ (-(e0[0] + e0[-1]) / 2) < 0:               # towards the panel's centre (origin)
+        normal = -normal
+    tt = np.linspace(0.0, 1.0, len(e0))[:, None]
+    crossed[0] = e0[0] + tt * chord + 3.0 * np.sin(np.pi * tt) * normal
+    g.panels[3] = Panel(crossed, g.panels[3].curves, g.panels[3].scale)
     spec, dropped = export_dropping_bad_panels(g, a["norm_center"], float(a["norm_scale"][0]),
                                                "x", {})
-    assert sorted(d["panel"] for d in dropped) == [1, 2]
+    assert sorted(d["panel"] for d in dropped) == [1, 2, 3]
     assert "does not close" in next(d for d in dropped if d["panel"] == 1)["reason"]
-    assert sorted(spec["pattern"]["panels"]) == sorted(f"panel_{k}" for k in (0, 3, 4, 5))
+    assert "crosses itself" in next(d for d in dropped if d["panel"] == 3)["reason"]
+    assert sorted(spec["pattern"]["panels"]) == sorted(f"panel_{k}" for k in (0, 4, 5))

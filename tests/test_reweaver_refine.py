@@ -310,14 +310,25 @@ def test_close_loop_clamps_the_scale():
     mid = edges[1].mean(0)
     small[1] = mid + (edges[1] - mid) * 0.1                 # needs ×10 to reach its joints
     out = close_loop(small, bad_edge_ratio=1e9, scale_clamp=(0.5, 2.0))
-    chord = np.linalg.norm(out[1, -1] - out[1, 0]) / np.linalg.norm(small[1, -1] - small[1, 0])
-    assert chord == pytest.approx(2.0)
-    # landed as close as that scale allows: centred between its two target joints
+    # every joint closes bit for bit, the clamped edge's too
+    assert np.array_equal(out[:, -1], np.roll(out[:, 0], -1, axis=0))
     v0, v1 = (small[0, -1] + small[1, 0]) / 2, (small[1, -1] + small[2, 0]) / 2
-    np.testing.assert_allclose((out[1, 0] + out[1, -1]) / 2, (v0 + v1) / 2, atol=1e-12)
-    # the other joints still close exactly
-    assert np.array_equal(out[2, -1], out[3, 0]) and np.array_equal(out[3, -1], out[0, 0])
-    np.testing.assert_allclose(out[0, -1], v0, atol=1e-15)
+    np.testing.assert_allclose(out[1, 0], v0, atol=1e-15)
+    np.testing.assert_allclose(out[1, -1], v1, atol=1e-15)
+    # the clamped edge: scaled ×2 (the clamp) about its centre, centred between its joints,
+    # then the remaining end residuals spread linearly along its arc length
+    placed = (small[1] - (small[1, 0] + small[1, -1]) / 2) * 2.0 + (v0 + v1) / 2
+    w = np.linspace(0.0, 1.0, small.shape[1])[:, None]     # a straight edge: arc = chord
+    expect = placed + (1 - w) * (v0 - placed[0]) + w * (v1 - placed[-1])
+    np.testing.assert_allclose(out[1], expect, atol=1e-12)
+    # a bent edge keeps its bend through the ramp: its interior is not a straight segment
+    bent = small.copy()
+    t_ = np.linspace(0, 1, small.shape[1])[:, None]
+    bent[1] = small[1] + 0.01 * np.sin(np.pi * t_) * [[1.0, 0.0]]
+    ob = close_loop(bent, bad_edge_ratio=1e9, scale_clamp=(0.5, 2.0))
+    assert np.array_equal(ob[:, -1], np.roll(ob[:, 0], -1, axis=0))
+    chord = segment(ob[1, 0], ob[1, -1])
+    assert np.abs(ob[1] - chord).max() > 0.005
 
 
 # ----------------------------------------------------------------------------- refine_panel

@@ -13,7 +13,10 @@ and finished work is skipped), so the study can be rebuilt on a new machine with
 3. ``reweaver train --preset cpu-small`` for a fixed step budget (validation loss every epoch);
 4. ``reweaver eval`` on the val and test splits with ``--baseline`` (the training set's most
    common garment) and ``--ablation``;
-5. a plot of the train / val loss curves (``STUDY/loss_curves.png``) and a summary table.
+5. a plot of the train / val loss curves (``STUDY/loss_curves.png``) and a summary table;
+6. ``reweaver predict --drape`` on the renders of 3 test garments of distinct topology (image →
+   GarmentCode pattern → ``gcdts drape``), each draped result rendered with ``gcdts render``;
+   ``STUDY/predict_drape.png`` puts input, prediction and draped render side by side.
 """
 
 from __future__ import annotations
@@ -78,7 +81,8 @@ def main() -> None:
     ap.add_argument("--set", dest="overrides", action="append", default=[],
                     help="config override for training (KEY=VALUE); repeatable")
     ap.add_argument("--workers", type=int, default=2)
-    ap.add_argument("--only", choices=["data", "train", "eval", "plot"], default=None)
+    ap.add_argument("--only", choices=["data", "train", "eval", "plot", "predict"], default=None)
+    ap.add_argument("--predict", type=int, default=3, help="test garments to predict and drape")
     a = ap.parse_args()
     py = sys.executable
     root = a.root.resolve()
@@ -114,6 +118,70 @@ def main() -> None:
                 for name, r in res.items():
                     print(f"{name:40s} Acc_p {r['acc_p']:.3f}  CD_c {r['cd_c']:.4f}  "
                           f"CD_p {r['cd_p']:.4f}  n {r['n_garments']}")
+    if a.only in (None, "predict"):
+        predict_and_drape(py, ds, run_dir / "model.pt", root / "predict", a.predict)
+
+
+def pick_test_garments(ds: Path, n: int) -> list[str]:
+    """The first ``n`` test garments (sorted ids) with pairwise distinct panel counts, topped up
+    with the next ones when the split has fewer distinct counts."""
+    test = sorted(json.loads((ds / "splits.json").read_text())["test"])
+    seen, picked = set(), []
+    for sid in test:
+        ann = ds / "samples" / sid / "annotation.json"
+        if not ann.is_file():
+            continue
+        k = json.loads(ann.read_text())["counts"]["patches"]
+        if k not in seen:
+            seen.add(k)
+            picked.append(sid)
+        if len(picked) == n:
+            return picked
+    return (picked + [s for s in test if s not in picked])[:n]
+
+
+def predict_and_drape(py: str, ds: Path, ckpt: Path, out: Path, n: int) -> None:
+    rows = []
+    for sid in pick_test_garments(ds, n):
+        views = [str(ds / "samples" / sid / "views" / f"{v}.png") for v in ("front", "back", "left", "right")]
+        dest = out / sid
+        if not (dest / "summary.json").is_file():
+            run([py, "-m", "reweaver", "predict", "--checkpoint", str(ckpt), *views, "--out", str(dest),
+                 "--name", sid, "--drape"], ok=(0, 1))
+        summary = json.loads((dest / "summary.json").read_text()) if (dest / "summary.json").is_file() else {}
+        drape = summary.get("drape", {})
+        render = None
+        if drape.get("mesh"):
+            run([py, "-m", "gcdts", "render", "--garments", str(dest / "drape" / "samples"), "--out",
+                 str(dest / "render"), "--resolution", "256", "--seed", "0", "--workers", "1"], ok=(0, 1))
+            hits = sorted((dest / "render" / "samples").glob("*/views/front.png"))
+            render = hits[0] if hits else None
+        gt = json.loads((ds / "samples" / sid / "annotation.json").read_text())["counts"]
+        rows.append({"id": sid, "front": views[0], "picture": summary.get("picture"), "render": render,
+                     "true_panels": gt["patches"], "panels": summary.get("panels"),
+                     "exported": "specification" in summary, "drape": drape.get("status"),
+                     "error": (drape.get("error") or {}).get("message") if isinstance(drape.get("error"), dict)
+                     else drape.get("error") or summary.get("specification_error")})
+        print(f"{sid}: panels {summary.get('panels')} (true {gt['patches']}), exported "
+              f"{'specification' in summary}, drape {drape.get('status')} {rows[-1]['error'] or ''}")
+    (out / "predict_drape.json").write_text(json.dumps(rows, indent=1, default=str))
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    fig, axes = plt.subplots(len(rows), 3, figsize=(15, 4.6 * len(rows)), dpi=90, squeeze=False,
+                             gridspec_kw={"width_ratios": [1, 2.6, 1]})
+    for r, ax in zip(rows, axes):
+        for a_, path, title in ((ax[0], r["front"], f"{r['id']}: input (front of 4)"),
+                                (ax[1], r["picture"], f"prediction: {r['panels']} panels (true {r['true_panels']})"),
+                                (ax[2], r["render"], f"exported pattern draped: {r['drape']}")):
+            a_.axis("off")
+            a_.set_title(title, fontsize=9)
+            if path and Path(path).is_file():
+                a_.imshow(plt.imread(str(path)))
+            else:
+                a_.text(0.5, 0.5, str(r["error"] or "none")[:80], ha="center", va="center", fontsize=8, wrap=True)
+    fig.tight_layout()
+    fig.savefig(out.parent / "predict_drape.png")
 
 
 if __name__ == "__main__":

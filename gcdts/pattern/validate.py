@@ -11,7 +11,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from gcdts.pattern.curves import panel_areas, pattern_edges
+from gcdts.pattern.curves import panel_areas, panel_outline, pattern_edges
+
+# Samples per edge for the self-crossing test: the area test's density; a crossing between two
+# curves that this polyline misses is shallower than the curve's sampling error.
+CROSSING_SAMPLES = 20
 
 ZERO_LENGTH_CM = 1e-6
 ZERO_AREA_CM2 = 1e-6
@@ -55,6 +59,16 @@ def check_pattern(pattern) -> list[Issue]:
         for name, area in panel_areas(batch, rows).items():
             if name not in bad_panels and abs(area) < ZERO_AREA_CM2:
                 issues.append(Issue("error", f"panels.{name}", "panel has zero area"))
+                bad_panels.add(name)
+        for name, panel in pattern.panels.items():
+            if name in bad_panels:
+                continue
+            n = segment_crossings(panel_outline(panel, CROSSING_SAMPLES))
+            if n:
+                issues.append(Issue("error", f"panels.{name}",
+                                    f"panel outline crosses itself ({n} crossing segment pairs "
+                                    f"at {CROSSING_SAMPLES} samples per edge); it cannot be "
+                                    "triangulated or sewn"))
     used: dict[tuple[str, int], int] = {}
     for k, stitch in enumerate(pattern.stitches):
         for side in stitch.sides:
@@ -67,3 +81,39 @@ def check_pattern(pattern) -> list[Issue]:
             else:
                 used[key] = k
     return issues
+
+
+def segment_crossings(polygon: np.ndarray, tol: float = 1e-9) -> int:
+    """Number of properly crossing pairs of non-adjacent segments of a closed polygon [M, 2]
+    (touching at a point is not a crossing).
+
+    Candidate pairs are those whose bounding boxes overlap (segments sorted by their left end,
+    each paired with the ones starting before its right end), then the orientation test: about
+    O(M log M + M·k) for k overlapping neighbours instead of all M²/2 pairs."""
+    p = np.asarray(polygon, float)
+    m = len(p)
+    if m < 4:
+        return 0
+    a, b = p, np.roll(p, -1, axis=0)
+    lo, hi = np.minimum(a, b), np.maximum(a, b)
+    order = np.argsort(lo[:, 0], kind="stable")
+    xs = lo[order, 0]
+    upto = np.searchsorted(xs, hi[order, 0], side="right")        # sorted j < upto[i] overlap in x
+    count = np.maximum(upto - np.arange(m) - 1, 0)
+    if not count.any():
+        return 0
+    si = np.repeat(np.arange(m), count)
+    sj = si + 1 + (np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count))
+    i, j = order[si], order[sj]
+    yes = (lo[i, 1] <= hi[j, 1]) & (lo[j, 1] <= hi[i, 1])
+    d = np.abs(i - j)
+    yes &= (d > 1) & (d < m - 1)                                   # neighbours share a vertex
+    i, j = i[yes], j[yes]
+
+    def orient(p1, p2, q):
+        return (p2[..., 0] - p1[..., 0]) * (q[..., 1] - p1[..., 1]) - \
+               (p2[..., 1] - p1[..., 1]) * (q[..., 0] - p1[..., 0])
+
+    cross = (orient(a[i], b[i], a[j]) * orient(a[i], b[i], b[j]) < -tol) & \
+            (orient(a[j], b[j], a[i]) * orient(a[j], b[j], b[i]) < -tol)
+    return int(cross.sum())

@@ -15,6 +15,7 @@ import numpy as np
 
 from gcdts.pattern import Edge, Panel
 from gcdts.pattern.curves import edge_batch, KIND_CODE
+from gcdts.pattern.validate import segment_crossings
 
 
 @dataclass
@@ -209,25 +210,9 @@ class Outline:
 
 
 def self_intersections(polygon: np.ndarray, tol: float = 1e-9) -> int:
-    """Number of crossing pairs of non-adjacent segments of a closed polygon [M, 2]."""
-    p = np.asarray(polygon, float)
-    a = p
-    b = np.roll(p, -1, axis=0)
-    m = len(p)
-
-    def orient(p1, p2, q):
-        return (p2[..., 0] - p1[..., 0]) * (q[..., 1] - p1[..., 1]) - \
-               (p2[..., 1] - p1[..., 1]) * (q[..., 0] - p1[..., 0])
-
-    i, j = np.triu_indices(m, k=2)
-    keep = ~((i == 0) & (j == m - 1))
-    i, j = i[keep], j[keep]
-    o1 = orient(a[i], b[i], a[j])
-    o2 = orient(a[i], b[i], b[j])
-    o3 = orient(a[j], b[j], a[i])
-    o4 = orient(a[j], b[j], b[i])
-    cross = (o1 * o2 < -tol) & (o3 * o4 < -tol)
-    return int(cross.sum())
+    """Number of crossing pairs of non-adjacent segments of a closed polygon [M, 2]
+    (:func:`gcdts.pattern.validate.segment_crossings`, the rule ``gcdts validate`` applies)."""
+    return segment_crossings(polygon, tol)
 
 
 def arc_through_depth(chord: float, sagitta: float) -> tuple[float, bool]:
