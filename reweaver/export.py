@@ -504,12 +504,14 @@ def _check_loadable(spec: dict, name: str) -> None:
     """The spec loads with gcdts and ``check_pattern`` finds no error (e.g. a zero-area panel)."""
     from gcdts.errors import PatternError
     from gcdts.pattern import pattern_from_dict
-    from gcdts.pattern.validate import check_pattern
+    from gcdts.pattern.validate import CROSSING_MESSAGE, check_pattern
     try:
         pattern = pattern_from_dict(spec, name=name)
     except PatternError as exc:
         raise ReweaverError(f"exported spec does not load: {exc}") from exc
-    errors = [i for i in check_pattern(pattern) if i.severity == "error"]
+    # a crossing outline is only a warning for GCD's own specs; a new pattern must not have one
+    errors = [i for i in check_pattern(pattern)
+              if i.severity == "error" or i.message.startswith(CROSSING_MESSAGE)]
     if errors:
         raise ReweaverError(f"degenerate exported panel: {errors[0].location}: {errors[0].message}")
 

@@ -161,12 +161,21 @@ BAD = [
      "radius must be positive", "panels.front.edges[2].curvature"),
     ("zero area", lambda: spec(pattern__panels__back__vertices=[[0, 0], [40, 0], [80, 0], [20, 0]]),
      "zero area", "panels.back"),
-    ("self-crossing", lambda: spec(pattern__panels__back__vertices=[[0, 0], [40, 50], [40, 0], [0, 30]]),
-     "panel outline crosses itself", "panels.back"),
-    ("curve crossing its panel", lambda: spec(pattern__panels__back__edges__0={
-        "endpoints": [0, 1], "curvature": {"type": "quadratic", "params": [[0.5, 3.0]]}}),
-     "panel outline crosses itself", "panels.back"),
 ]
+
+
+@pytest.mark.parametrize("make", [
+    lambda: spec(pattern__panels__back__vertices=[[0, 0], [40, 50], [40, 0], [0, 30]]),
+    lambda: spec(pattern__panels__back__edges__0={
+        "endpoints": [0, 1], "curvature": {"type": "quadratic", "params": [[0.5, 3.0]]}}),
+], ids=["straight edges crossing", "curve crossing its panel"])
+def test_a_self_crossing_outline_is_a_warning_naming_the_panel(tmp_path, make):
+    from gcdts.pattern.validate import check_pattern
+    pattern = load_pattern(write(tmp_path, make()))     # loads: GCD's own data has a few
+    found = [i for i in check_pattern(pattern) if "crosses itself" in i.message]
+    assert [(i.severity, i.location) for i in found] == [("warning", "panels.back")]
+    assert not [i for i in check_pattern(load_pattern(write(tmp_path, spec(), "ok_specification.json")))
+                if "crosses itself" in i.message]
 
 
 @pytest.mark.parametrize("name,make,message,location", BAD, ids=[b[0] for b in BAD])

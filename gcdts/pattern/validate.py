@@ -16,6 +16,7 @@ from gcdts.pattern.curves import panel_areas, panel_outline, pattern_edges
 # Samples per edge for the self-crossing test: the area test's density; a crossing between two
 # curves that this polyline misses is shallower than the curve's sampling error.
 CROSSING_SAMPLES = 20
+CROSSING_MESSAGE = "panel outline crosses itself"
 
 ZERO_LENGTH_CM = 1e-6
 ZERO_AREA_CM2 = 1e-6
@@ -65,10 +66,13 @@ def check_pattern(pattern) -> list[Issue]:
                 continue
             n = segment_crossings(panel_outline(panel, CROSSING_SAMPLES))
             if n:
-                issues.append(Issue("error", f"panels.{name}",
-                                    f"panel outline crosses itself ({n} crossing segment pairs "
-                                    f"at {CROSSING_SAMPLES} samples per edge); it cannot be "
-                                    "triangulated or sewn"))
+                # A warning: 3 of GarmentCodeData's own specs cross by ~4 mm at a dart-like cut
+                # of the skirt front, and real data must load. Exporters of new patterns
+                # (reweaver's) refuse it: CROSSING_MESSAGE marks the issue.
+                issues.append(Issue("warning", f"panels.{name}",
+                                    f"{CROSSING_MESSAGE} ({n} crossing segment pairs at "
+                                    f"{CROSSING_SAMPLES} samples per edge): it may not "
+                                    "triangulate"))
     used: dict[tuple[str, int], int] = {}
     for k, stitch in enumerate(pattern.stitches):
         for side in stitch.sides:
