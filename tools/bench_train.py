@@ -127,11 +127,12 @@ def bench_matcher(cfg, ds, batch: int = 16) -> dict:
             "pair_loop_s": t_pair1 * batch, "batch": batch}
 
 
-def bench_loader(cfg, ds, batches: int = 10) -> dict:
+def bench_loader(cfg, ds, workers: int, batches: int = 10) -> dict:
+    """Batches/s of the training loader (``workers`` processes; 0 = in the training process)."""
     from torch.utils.data import DataLoader
     bs = cfg.optim.batch_size
     sampler = EpochSampler(len(ds), bs, seed=0)
-    w = cfg.data.workers
+    w = workers
     loader = DataLoader(ds, batch_size=bs, sampler=sampler, collate_fn=collate, num_workers=w,
                         multiprocessing_context="spawn" if w else None)
     it = iter(loader)
@@ -145,6 +146,9 @@ def bench_loader(cfg, ds, batches: int = 10) -> dict:
             break
         n += 1
     t = (time.perf_counter() - t0) / max(n, 1)
+    if w:
+        it._shutdown_workers()                 # now, not from the garbage collector at exit
+    del it, loader
     return {"s_per_batch": t, "workers": w, "batches": n}
 
 
@@ -182,12 +186,13 @@ def main() -> None:
         print(f"| per-pair Python loop (1 sample × 16) | {m['pair_loop_s']:.2f} | "
               f"{m['pair_loop_s'] / m['batched_s']:.0f}× |")
     if "loader" not in skip:
-        ld = bench_loader(cfg, ds)
-        line = f"| {ld['workers']} | {ld['s_per_batch']:.3f} |"
-        if step:
-            line += f" {step['s_per_step']:.3f} | {step['s_per_step'] / ld['s_per_batch']:.1f}× |"
         print("\n| loader workers | s/batch | s/step | loader ÷ step rate |\n|---|---|---|---|")
-        print(line)
+        for w in sorted({0, cfg.data.workers}):
+            ld = bench_loader(cfg, ds, w)
+            line = f"| {ld['workers']} | {ld['s_per_batch']:.3f} |"
+            if step:
+                line += f" {step['s_per_step']:.3f} | {step['s_per_step'] / ld['s_per_batch']:.1f}× |"
+            print(line)
     if args.paper:
         cfgp = preset("paper")
         cfgp.optim.batch_size = args.paper_batch
