@@ -172,8 +172,13 @@ def eval_cmd(checkpoint, data, split, out, ablation, baseline, oracle, pictures,
               "overriding the model's frame head.")
 @click.option("--scale", type=float, default=None, help="Metres per unit-ball unit (override).")
 @click.option("--drape", is_flag=True, help="Also drape the exported pattern (gcdts drape).")
+@click.option("--body", default="auto", show_default=True,
+              help="Body to drape on (gcdts drape --body: a mesh file, or auto = mean_all from "
+                   "--body-dir / $GCDTS_BODY_DIRS).")
+@click.option("--body-dir", "body_dirs", multiple=True, type=click.Path(file_okay=False),
+              help="Folder of body meshes for --body auto (gcdts drape --body-dir); repeatable.")
 @click.option("--device", default="cpu", show_default=True)
-def predict_cmd(checkpoint, images, out, name, center, scale, drape, device):
+def predict_cmd(checkpoint, images, out, name, center, scale, drape, body, body_dirs, device):
     """Four images (front, back, left, right; any size) → curves, patches, panels, a GarmentCode
     specification (validated; --drape simulates it), a USD file and a picture in OUT."""
     from reweaver.errors import ReweaverError
@@ -183,7 +188,7 @@ def predict_cmd(checkpoint, images, out, name, center, scale, drape, device):
         if c is not None and len(c) != 3:
             raise click.BadParameter("--center expects x,y,z")
         summary = predict(checkpoint, list(images), out, device=device, center=c, scale=scale,
-                          drape=drape, name=name)
+                          drape=drape, name=name, body=body, body_dirs=list(body_dirs))
     except ReweaverError as exc:
         _fail(exc)
     click.echo(json.dumps(summary, indent=1))

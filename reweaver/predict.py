@@ -153,7 +153,8 @@ def save_prediction(path: Path, garment: Garment, center, scale: float) -> None:
 
 @torch.no_grad()
 def predict(checkpoint, images, out, *, device: str = "cpu", center=None, scale=None,
-            drape: bool = False, name: str = "prediction", drape_timeout: float = 900) -> dict:
+            drape: bool = False, name: str = "prediction", drape_timeout: float = 900,
+            body: str = "auto", body_dirs=()) -> dict:
     """Everything in the module docstring; returns a summary dict (also written as
     ``summary.json``)."""
     from reweaver.export import write_spec
@@ -189,7 +190,7 @@ def predict(checkpoint, images, out, *, device: str = "cpu", center=None, scale=
         log.error("no specification: %s", exc)
     mesh = None
     if drape and "specification" in summary:
-        mesh = _drape(spec_path, out / "drape", drape_timeout, summary)
+        mesh = _drape(spec_path, out / "drape", drape_timeout, summary, body, body_dirs)
     try:
         from reweaver.usd import write_usd
         write_usd(out / f"{name}.usda", garment, c, s, mesh=mesh)
@@ -203,10 +204,13 @@ def predict(checkpoint, images, out, *, device: str = "cpu", center=None, scale=
     return summary
 
 
-def _drape(spec: Path, out: Path, timeout: float, summary: dict):
+def _drape(spec: Path, out: Path, timeout: float, summary: dict, body: str = "auto",
+           body_dirs=()):
     """gcdts drape on the exported spec (its own process, as a user would run it)."""
-    cmd = [sys.executable, "-m", "gcdts", "drape", str(spec), "--body", "auto", "--out", str(out),
+    cmd = [sys.executable, "-m", "gcdts", "drape", str(spec), "--body", str(body), "--out", str(out),
            "--workers", "1", "--timeout", str(timeout)]
+    for d in body_dirs:
+        cmd += ["--body-dir", str(d)]
     code = subprocess.call(cmd)
     summary["drape"] = {"command": " ".join(cmd[1:]), "exit": code}
     manifest = out / "manifest.jsonl"

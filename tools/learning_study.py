@@ -24,12 +24,14 @@ from __future__ import annotations
 import argparse
 import csv
 import json
+import shutil
 import subprocess
 import sys
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 GCD = REPO.parent / "shared" / "data" / "gcd" / "samples"
+BODIES = REPO.parent / "shared" / "data" / "garmentcode" / "bodies"
 
 
 def run(args: list[str], ok=(0,)) -> int:
@@ -145,9 +147,15 @@ def predict_and_drape(py: str, ds: Path, ckpt: Path, out: Path, n: int) -> None:
     for sid in pick_test_garments(ds, n):
         views = [str(ds / "samples" / sid / "views" / f"{v}.png") for v in ("front", "back", "left", "right")]
         dest = out / sid
-        if not (dest / "summary.json").is_file():
+        # drape on the garment's own body where the study has it (a built-in garment's Anny
+        # mesh), else GarmentCode's mean body
+        own = sorted((ds.parent / "garments" / "samples" / sid).glob("*.obj"))
+        body = ["--body", str(own[0])] if own else ["--body", "auto", "--body-dir", str(BODIES)]
+        if not (dest / "summary.json").is_file() or "drape" not in json.loads((dest / "summary.json").read_text()) \
+                or not json.loads((dest / "summary.json").read_text())["drape"].get("mesh"):
+            shutil.rmtree(dest, ignore_errors=True)
             run([py, "-m", "reweaver", "predict", "--checkpoint", str(ckpt), *views, "--out", str(dest),
-                 "--name", sid, "--drape"], ok=(0, 1))
+                 "--name", sid, "--drape", *body], ok=(0, 1))
         summary = json.loads((dest / "summary.json").read_text()) if (dest / "summary.json").is_file() else {}
         drape = summary.get("drape", {})
         render = None
