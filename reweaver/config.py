@@ -135,6 +135,10 @@ class RefineConfig:
     duplicate_merge: bool = True
     subcurve_removal: bool = True
     loop_pruning: bool = True
+    # A panel with more candidate edges than this is not pruned, only ordered (one exact solve):
+    # pruning solves up to E instances per removal round, and on an undertrained model's noisy
+    # 30–40-edge panels that took minutes per garment (branch-and-cut MILPs).
+    prune_max_edges: int = 16
     geometry: bool = True
 
 

@@ -551,14 +551,15 @@ def refine_panel(edges: np.ndarray, curves: np.ndarray, scale: float,
     """One predicted panel: edges [E, n, 2] (normalised frame, any order/orientation), the curve
     index of each [E], its scale (metres) → a ``Panel`` in loop order, oriented.
 
-    Loop pruning (``cfg.loop_pruning``; else all edges kept), exact ordering/orientation, loop
+    Loop pruning (``cfg.loop_pruning``, panels of at most ``cfg.prune_max_edges`` edges; else
+    all edges kept), exact ordering/orientation, loop
     closing (``cfg.geometry``), then re-normalisation: centred on the mean of its edge points and
     divided by the max |coordinate| m, the scale multiplied by m, so the panel in metres
     (normalised × scale, up to the translation) is what the steps produced.
     """
     edges = np.asarray(edges, float)
     curves = np.asarray(curves, np.int64)
-    if cfg.loop_pruning:
+    if cfg.loop_pruning and len(edges) <= cfg.prune_max_edges:
         _, sol = prune_loop(edges, cfg.loop_tolerance)
     else:
         sol = optimal_loop(edges)

@@ -357,6 +357,10 @@ def test_refine_panel_and_its_switches():
 
     no_prune = refine_panel(edges, curves, 0.4, replace(cfg, loop_pruning=False))
     assert no_prune.n_edges == 5 and 104 in no_prune.curves
+    # a panel with more candidate edges than prune_max_edges is ordered, not pruned
+    too_many = refine_panel(edges, curves, 0.4, replace(cfg, prune_max_edges=4))
+    assert too_many.n_edges == 5 and 104 in too_many.curves
+    assert refine_panel(edges, curves, 0.4, replace(cfg, prune_max_edges=5)).n_edges == 4
     no_geom = refine_panel(edges, curves, 0.4, replace(cfg, geometry=False))
     gaps = np.linalg.norm(no_geom.edges[:, -1] - np.roll(no_geom.edges[:, 0], -1, axis=0), axis=-1)
     assert no_geom.n_edges == 4 and gaps.max() > 1e-3     # loops left open
