@@ -13,7 +13,6 @@ from __future__ import annotations
 import os
 import shutil
 import time
-import traceback
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -22,6 +21,7 @@ from gcdts.annotate.build import SEED_PURPOSE, AnnotationParams, annotate, input
 from gcdts.annotate.garment import read_gcd_folder, read_rendered_sample
 from gcdts.annotate.store import annotation_is_current, write_annotation
 from gcdts.annotate.views import DEPTH_TOL_M, has_views, read_views, view_files
+from gcdts.dataset.locks import error_record
 from gcdts.dataset.store import check_sample_id, derive_seed, open_dataset
 from gcdts.errors import GcdtsError
 
@@ -71,15 +71,6 @@ def find_garment_folders(root: str | os.PathLike) -> list[Path]:
     return sorted(found)
 
 
-def _error(exc: BaseException) -> dict:
-    if isinstance(exc, GcdtsError):
-        return {"type": type(exc).__name__, "message": str(exc)}
-    # A bug or an unforeseen input: still one failed sample, with where it happened.
-    tb = traceback.extract_tb(exc.__traceback__)
-    where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
-    return {"type": type(exc).__name__, "message": f"{exc}{where}"}
-
-
 def garment_files(folder: Path) -> dict[str, Path]:
     from gcdts.gcd.sample import spec_path_of
     spec = spec_path_of(folder)
@@ -126,7 +117,7 @@ def annotate_garment_folder(root: str, folder: str, settings: Settings) -> dict:
                 "seconds": {"hash": round(t1 - t0, 4), "read": round(t2 - t1, 4),
                             "annotate": round(t3 - t2, 4), "write": round(t4 - t3, 4)}}
     except Exception as exc:      # noqa: BLE001 — one bad sample must never stop the batch
-        return {**rec, "status": "failed", "error": _error(exc),
+        return {**rec, "status": "failed", "error": error_record(exc),
                 "seconds": {"total": round(time.perf_counter() - t0, 4)}}
 
 
@@ -164,7 +155,7 @@ def annotate_rendered(root: str, sid: str, settings: Settings) -> dict:
     except Exception as exc:      # noqa: BLE001
         if isinstance(exc, GcdtsError) and exc.sample is None:
             exc.sample = sid
-        return {**rec, "status": "failed", "error": _error(exc),
+        return {**rec, "status": "failed", "error": error_record(exc),
                 "seconds": {"total": round(time.perf_counter() - t0, 4)}}
 
 

@@ -16,14 +16,12 @@ sha256 of input files that are still on disk unchanged, and its views are the on
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import hashlib
 import json
 import os
 import secrets
 import shutil
 import time
-import traceback
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,10 +30,10 @@ from gcdts.annotate.build import ANNOTATOR_VERSION, AnnotationParams, inputs_dig
 from gcdts.annotate.store import JSON as ANN_JSON
 from gcdts.annotate.store import NPZ as ANN_NPZ
 from gcdts.annotate.store import read_annotation
+from gcdts.dataset.locks import error_record, exclusive_lock, process_alive
 from gcdts.dataset.store import (VIEWS, DatasetError, Manifest, atomic_write_bytes,
                                  atomic_write_json, check_sample_id, open_dataset, sha256_file,
                                  staging_host)
-from gcdts.errors import GcdtsError
 from gcdts.export import reweaver_reference as rr
 
 STAGE = "export"
@@ -64,14 +62,6 @@ class ExportSummary:
     @property
     def n(self) -> int:
         return len(self.exported) + len(self.skipped) + len(self.failed)
-
-
-def _error(exc: BaseException) -> dict:
-    if isinstance(exc, GcdtsError):
-        return {"type": type(exc).__name__, "message": str(exc)}
-    tb = traceback.extract_tb(exc.__traceback__)
-    where = f" at {Path(tb[-1].filename).name}:{tb[-1].lineno}" if tb else ""
-    return {"type": type(exc).__name__, "message": f"{exc}{where}"}
 
 
 def check_export_name(sample_id: str) -> None:
@@ -255,34 +245,11 @@ def export_sample(dataset_root: Path, out: Path, sid: str, render_rec, ann_rec,
                 "seconds": {"check": round(t1 - t0, 4), "convert": round(t2 - t1, 4),
                             "write": round(t3 - t2, 4)}}
     except Exception as exc:      # noqa: BLE001 — one bad sample must never stop the batch
-        return {**rec, "status": "failed", "error": _error(exc),
+        return {**rec, "status": "failed", "error": error_record(exc),
                 "seconds": {"total": round(time.perf_counter() - t0, 4)}}
 
 
 # ------------------------------------------------------------------------------------ batch
-
-@contextlib.contextmanager
-def _export_lock(out: Path):
-    fd = os.open(out / LOCK, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise DatasetError("another `gcdts export` is writing this folder", file=out) from None
-        yield
-    finally:
-        os.close(fd)
-
-
-def _alive(pid: int) -> bool:
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
 
 def _clean_staging(out: Path) -> None:
     """Leftovers of killed runs on this machine (runs are one at a time per ROOT: the lock)."""
@@ -295,7 +262,7 @@ def _clean_staging(out: Path) -> None:
         if len(parts) == 3 and "-" in parts[2] and parts[2].rsplit("-", 1)[0] != host:
             continue
         pid = int(parts[1]) if len(parts) == 3 and parts[1].isdigit() else None
-        if pid is None or pid == os.getpid() or not _alive(pid):
+        if pid is None or pid == os.getpid() or not process_alive(pid):
             shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
 
 
@@ -347,7 +314,7 @@ def export_dataset(dataset, out, split: str | None = None, force: bool = False,
     wanted = SPLITS if split in (None, "all") else (split,)
     out.mkdir(parents=True, exist_ok=True)
     summary = ExportSummary(stats=stats)
-    with _export_lock(out):
+    with exclusive_lock(out / LOCK, "another `gcdts export` is writing this folder"):
         _clean_staging(out)
         manifest = Manifest(out / MANIFEST)
         render = ds.manifest.latest(stage="render")

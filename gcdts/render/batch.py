@@ -10,7 +10,6 @@ removed; one run at a time per dataset (a lock file).
 from __future__ import annotations
 
 import contextlib
-import fcntl
 import os
 import shutil
 import time
@@ -21,6 +20,7 @@ from typing import Callable
 import numpy as np
 
 from gcdts.dataset.executor import WorkerPool, WorkItem
+from gcdts.dataset.locks import exclusive_lock, process_alive
 from gcdts.dataset.store import (VIEWS, Dataset, DatasetError, atomic_write_json, open_dataset,
                                  shard_of, staging_host)
 from gcdts.render.config import RenderConfig
@@ -44,33 +44,8 @@ def dataset_lock(root: Path, shard: tuple[int, int] | None = None):
     """One ``gcdts render`` per dataset (per shard, with ``--shard i/N``) at a time."""
     root.mkdir(parents=True, exist_ok=True)
     name = ".render.lock" if shard is None else f".render.shard-{shard[0]}-of-{shard[1]}.lock"
-    fd = os.open(root / name, os.O_RDWR | os.O_CREAT, 0o644)
-    try:
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            raise DatasetError("another `gcdts render` is writing this dataset", file=root) from None
+    with exclusive_lock(root / name, "another `gcdts render` is writing this dataset"):
         yield
-    finally:
-        os.close(fd)
-
-
-def _process_alive(pid: int) -> bool:
-    """Whether ``pid`` runs (a zombie, e.g. a killed worker nobody reaped, does not)."""
-    stat = Path(f"/proc/{pid}/stat")
-    if stat.parent.parent.is_dir() and Path("/proc/self").exists():
-        try:
-            state = stat.read_text().rsplit(")", 1)[1].split()[0]
-        except (OSError, IndexError):
-            return False
-        return state not in ("Z", "X")
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
 
 
 def clean_dead_staging(ds: Dataset) -> int:
@@ -86,7 +61,7 @@ def clean_dead_staging(ds: Dataset) -> int:
         if len(parts) == 3 and "-" in parts[2] and parts[2].rsplit("-", 1)[0] != host:
             continue
         pid = int(parts[1]) if len(parts) == 3 and parts[1].isdigit() else None
-        if pid is None or not _process_alive(pid):
+        if pid is None or not process_alive(pid):
             shutil.rmtree(p, ignore_errors=True) if p.is_dir() else p.unlink(missing_ok=True)
             n += 1
     return n
