@@ -143,7 +143,11 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until, train_steps):
     click.echo(f"   garments (GCD format): {garments / 'samples'}\n   dataset: {dataset}\n"
                f"   QA report: {dataset / 'qa' / 'report.html'}\n   picture: {out / (first + '.png')}")
     if until == "model":
+        summary = out / "predict" / "summary.json"
+        spec = json.loads(summary.read_text()).get("specification") if summary.is_file() else None
+        what = ("a GarmentCode spec" if spec else
+                "no GarmentCode spec: a 60-step tiny model predicts no exportable panel") + ", USD, picture"
         click.echo(f"   model run: {out / 'model'}\n   evaluation: {out / 'eval' / 'metrics.md'}\n"
-                   f"   prediction: {out / 'predict'} (summary.json, a GarmentCode spec, USD, picture)")
+                   f"   prediction: {out / 'predict'} (summary.json, {what})")
     if qa_code:
         sys.exit(qa_code)
