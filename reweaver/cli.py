@@ -124,8 +124,8 @@ def train_cmd(data, preset_name, overrides, out, epochs, steps, resume, device, 
               help="A model checkpoint (RUN/model.pt).")
 @click.option("--data", type=click.Path(exists=True, file_okay=False), default=None,
               help="The dataset to score on.")
-@click.option("--split", default="test", show_default=True,
-              type=click.Choice(["train", "val", "test", "all"]))
+@click.option("--split", default=None, type=click.Choice(["train", "val", "test", "all"]),
+              help="Split to score [default: test; all with --oracle].")
 @click.option("--out", required=True, type=click.Path(file_okay=False),
               help="Report folder: metrics.md, metrics.json, per_garment.csv, pictures/.")
 @click.option("--ablation", is_flag=True,
@@ -149,12 +149,12 @@ def eval_cmd(checkpoint, data, split, out, ablation, baseline, oracle, pictures,
     from reweaver.evaluate import _row_table, evaluate, evaluate_oracle
     try:
         if oracle:
-            results = evaluate_oracle(oracle, split if split != "test" else "all", out,
+            results = evaluate_oracle(oracle, split or "all", out,
                                       progress=not no_progress)
         else:
             if not checkpoint or not data:
                 raise click.UsageError("--checkpoint and --data are required (or --oracle DATASET)")
-            results = evaluate(checkpoint, data, split, out, ablation=ablation, baseline=baseline,
+            results = evaluate(checkpoint, data, split or "test", out, ablation=ablation, baseline=baseline,
                                device=device, batch_size=batch_size, pictures=pictures,
                                progress=not no_progress)
     except (ReweaverError, ValueError) as exc:

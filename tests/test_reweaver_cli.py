@@ -71,6 +71,14 @@ def test_oracle_round_trip_keeps_counts_and_edges(tiny_dataset, tmp_path):
     assert r["acc_p"] == 1.0 and r["acc_e"] == 1.0 and r["acc_o"] == 1.0
     assert r["cd_e"] < 0.005 and r["iou"] > 0.99
     assert r["cd_p"] == 0.0 and r["cd_c"] == 0.0          # the 3D points pass through unchanged
+    # --split picks the garments scored (all by default with --oracle)
+    splits = json.loads((Path(tiny_dataset) / "splits.json").read_text())
+    name, ids = min(((k, v) for k, v in splits.items() if isinstance(v, list) and v),
+                    key=lambda kv: len(kv[1]))
+    rw("-q", "eval", "--oracle", tiny_dataset, "--split", name, "--out", tmp_path / "o2",
+       "--no-progress")
+    r2 = json.loads((tmp_path / "o2" / "metrics.json").read_text())["oracle: export round trip"]
+    assert r2["n_garments"] + r2["failed"] == len(ids) < 5
 
 
 def test_predict_writes_its_outputs_and_reports_an_empty_prediction(tiny_run, tiny_dataset, tmp_path):
