@@ -59,12 +59,18 @@ def _rgb(text):
 @click.option("--retry-failed", is_flag=True, help="Retry samples that failed before.")
 @click.option("--force-config", is_flag=True,
               help="Allow settings that differ from the ones this dataset was rendered with.")
+@click.option("--garment-texture", type=click.Choice(["tileable", "gcd"]), default="tileable",
+              show_default=True,
+              help="Garment albedo: tileable fabrics (no seam cue), or GCD's own per-panel "
+                   "texture <name>_texture.png through the mesh's UVs (flat colour per panel, "
+                   "dark outlines on every panel edge; drawn in that style for garments that "
+                   "have none).")
 @click.option("--texture-cache", type=click.Path(file_okay=False), default=None,
               help="Where generated fabrics are cached [default: $GCDTS_CACHE or ~/.cache/gcdts].")
 def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, background, textures,
                no_builtin_fabrics, user_fabric_prob, body_textures, body_dirs, seed, usd, workers,
                threads, items_per_worker, max_worker_mb, timeout, limit, only, shard, retry_failed,
-               force_config, texture_cache):
+               force_config, garment_texture, texture_cache):
     """Render draped garments on their bodies: four jittered views per sample with Cycles.
 
     Writes DATASET/samples/<garment folder name>/ (RGB views, 16-bit panel index maps, depth
@@ -114,7 +120,8 @@ def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, ba
                               user_fabric_prob=user_fabric_prob, body_textures=body_maps,
                               body_texture_dirs=[str(Path(d).resolve()) for d in body_textures],
                               body_dirs=[str(Path(d).resolve()) for d in body_dirs],
-                              usd=usd, texture_cache=texture_cache or "", background=_rgb(background))
+                              usd=usd, texture_cache=texture_cache or "", background=_rgb(background),
+                              garment_texture=garment_texture)
     except GcdtsError as exc:
         raise click.ClickException(str(exc)) from exc
 

@@ -40,6 +40,11 @@ QUALITY = {
                   "caustics": True, "clamp_indirect": 0.0},
 }
 
+# Garment albedo: "tileable" = a tileable fabric through physical-unit UVs (no seam cue);
+# "gcd" = GCD's own per-panel texture (``<name>_texture.png``, or one drawn in its style) through
+# the mesh's UVs (flat colour per panel, dark outlines on every panel edge).
+GARMENT_TEXTURES = ("tileable", "gcd")
+
 
 @dataclass
 class RenderConfig:
@@ -67,6 +72,13 @@ class RenderConfig:
     body_dirs: list = field(default_factory=list)
     usd: bool = False
     texture_cache: str = ""
+    garment_texture: str = "tileable"                      # GARMENT_TEXTURES
+
+    def __post_init__(self):
+        if self.garment_texture not in GARMENT_TEXTURES:
+            from gcdts.errors import ConfigError
+            raise ConfigError(f"unknown garment texture mode {self.garment_texture!r} (known: "
+                              f"{', '.join(GARMENT_TEXTURES)})")
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -79,6 +91,7 @@ class RenderConfig:
         """The ``render`` block of ``scene.json``."""
         out = {"engine": "CYCLES", "device": "CPU", "resolution": [self.resolution, self.resolution],
                "quality": self.quality, **self.cycles, "filter_width": self.filter_width,
-               "view_transform": self.view_transform, "seed": int(seed) % (2 ** 31)}
+               "view_transform": self.view_transform, "seed": int(seed) % (2 ** 31),
+               "garment_texture": self.garment_texture}
         out["bounces"] = dict(self.cycles["bounces"])
         return out

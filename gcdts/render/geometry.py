@@ -26,6 +26,7 @@ class MeshPart:
     normals: np.ndarray | None = None
     colours: np.ndarray | None = None
     material: str = "fabric"          # key into the scene description's materials
+    loop_uv2: np.ndarray | None = None  # [f·3, 2] second UV layer "texture_uv" (garment texture)
 
 
 @dataclass

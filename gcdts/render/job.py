@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -21,6 +22,9 @@ from gcdts.render.config import RenderConfig
 from gcdts.render.outputs import write_cameras, write_geometry, write_usd
 from gcdts.render.scene import build_geometry, describe_scene
 from gcdts.render.subject import load_subject
+from gcdts.errors import GcdtsError
+from gcdts.render.scene import GARMENT_TEXTURE_FILE
+from gcdts.textures import gcd_style
 from gcdts.textures.library import check_image
 from gcdts.textures.skin import SkinParams, skin_albedo_map, skin_vertex_colours
 
@@ -51,6 +55,35 @@ def _skin_params(d: dict) -> SkinParams:
     return SkinParams(**d)
 
 
+def _garment_texture(subject, scene: dict, runtime: dict, scratch: Path) -> Path | None:
+    """``gcd`` mode: check the sample's own texture against the mesh's UV layout (decoded in
+    full, aspect = the UV divisors'), or draw one in GCD's style into ``scratch``; record its
+    size and sha256 in ``scene`` and point the runtime material at the file. Returns the
+    generated file (moved into the sample later), else None."""
+    tex = scene["garment"]["texture"]
+    if tex["mode"] == "tileable":
+        return None
+    try:
+        if tex["source"] == "gcd":
+            size = check_image(tex["file"], "garment texture")
+            gcd_style.check_layout(size, subject.uv_scale, file=tex["file"])
+            tex.update({"size": list(size), "sha256": sha256_file(Path(tex["file"]))})
+            return None
+        img, info = gcd_style.make_texture(subject.texture_uv, subject.garment_faces,
+                                           subject.vertex_panel, len(subject.panel_names),
+                                           subject.uv_scale, tex["panel_colours"])
+    except GcdtsError as exc:
+        exc.file = exc.file or str(subject.folder)
+        exc.sample = exc.sample or subject.sample_id
+        raise
+    path = scratch / GARMENT_TEXTURE_FILE
+    write_png(path, img)
+    tex.update({k: info[k] for k in ("size", "px_per_cm", "outline_px", "outline_cm")})
+    runtime["materials"]["fabric"]["albedo"] = str(path)
+    runtime["garment"]["texture"] = copy.deepcopy(tex)
+    return path
+
+
 def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: RenderConfig,
                   threads: int = 1) -> dict:
     """Render ``garment_dir`` into ``dataset_root/samples/<id>``; returns the manifest fields
@@ -67,9 +100,12 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
         t = time.perf_counter()
         fabric = scene["materials"]["fabric"]
         for key in ("albedo", "normal", "roughness"):
+            if key == "albedo" and fabric.get("albedo_uv"):
+                continue              # the garment texture: checked by _garment_texture
             if fabric.get(key):
                 check_image(fabric[key], f"fabric {key} map ({fabric['set']['id']})")
         runtime = copy.deepcopy(scene)
+        generated_texture = _garment_texture(subject, scene, runtime, Path(scratch))
         skin = scene["materials"]["skin"]
         colours = None
         if skin["kind"] == "user_map":
@@ -99,6 +135,8 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
             view_timings = {"build": timings["build"], "rgb_per_view": timings["rgb"],
                             "cycles_per_view": timings.get("cycles", {}),
                             "data_per_view": timings["data"], "threads": int(threads)}
+            if generated_texture is not None:
+                shutil.copyfile(generated_texture, tmp / GARMENT_TEXTURE_FILE)
             write_cameras(tmp / "cameras.json", scene)
             write_geometry(tmp, subject)
             if config.usd:
@@ -110,6 +148,7 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
             seconds["total"] = time.perf_counter() - t0
     return {"source": str(Path(garment_dir)), "seconds": {k: round(v, 3) for k, v in seconds.items()},
             "files": files, "image_stats": stats, "timings": view_timings,
+            "garment_texture": scene["render"]["garment_texture"],
             "body": {"source": scene["body"]["source"], "licence": scene["body"]["licence"],
                      "appearance": scene["body"]["appearance"]["kind"]},
             "warnings": scene["garment"]["warnings"]}

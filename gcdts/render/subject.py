@@ -32,7 +32,8 @@ class Subject:
 
     ``garment_vertices`` [N, 3], ``garment_faces`` [F, 3], ``vertex_panel`` [N] (index into
     ``panel_names``), ``uv2d`` [N, 2] exact panel-local 2D coordinates in **cm** (as read);
-    ``body_uv`` [T, 2] + ``body_face_uv`` [G, 3] when the body mesh has UVs."""
+    ``body_uv`` [T, 2] + ``body_face_uv`` [G, 3] when the body mesh has UVs; ``texture_uv``
+    (the PLY's ``s, t``), ``uv_scale`` and ``texture_path`` for the ``gcd`` garment texture."""
 
     sample_id: str
     folder: Path
@@ -50,6 +51,9 @@ class Subject:
     body_uv: np.ndarray | None = None
     body_face_uv: np.ndarray | None = None
     warnings: list[str] = field(default_factory=list)
+    texture_uv: np.ndarray | None = None      # [N, 2] the PLY's own UVs (s, t) in [0, 1]
+    uv_scale: np.ndarray | None = None        # [2] cm per UV unit along s and t (GCD_FORMAT §2.4)
+    texture_path: Path | None = None          # GCD's ``<name>_texture.png`` when the folder has one
 
     @property
     def body_layout(self) -> str:
@@ -115,11 +119,14 @@ def load_subject(folder: str | os.PathLike, body_dirs=()) -> Subject:
         warnings = list(gs.warnings)
         if "not found;" in note:
             warnings.append(note)
-        return Subject(name, folder, _spec_path(gs), list(gs.panel_names), sim_m,
+        spec_path = _spec_path(gs)
+        tex = spec_path.with_name(spec_path.name[:-len("specification.json")] + "texture.png")
+        return Subject(name, folder, spec_path, list(gs.panel_names), sim_m,
                        np.asarray(gs.faces, np.int64), np.asarray(gs.vertex_panel, np.int64),
                        np.asarray(gs.uv2d, float), body.vertices / 100.0,
                        np.asarray(body.faces, np.int64), body_path, note, meta,
-                       body.uv, body.face_uv, warnings)
+                       body.uv, body.face_uv, warnings, np.asarray(gs.uv, float),
+                       np.asarray(gs.uv_scale, float), tex if tex.is_file() else None)
     except GcdtsError as exc:
         if exc.sample is None:
             exc.sample = name

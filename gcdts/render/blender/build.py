@@ -46,6 +46,11 @@ def add_mesh(part: MeshPart, material) -> "bpy.types.Object":
     if part.loop_uv is not None:
         uv = me.uv_layers.new(name="UVMap")
         uv.data.foreach_set("uv", np.asarray(part.loop_uv, np.float32).ravel())
+        me.uv_layers.active = uv
+        uv.active_render = True
+    if part.loop_uv2 is not None:
+        uv2 = me.uv_layers.new(name="texture_uv")
+        uv2.data.foreach_set("uv", np.asarray(part.loop_uv2, np.float32).ravel())
     if part.colours is not None:
         attr = me.color_attributes.new("albedo", "FLOAT_COLOR", "POINT")
         rgba = np.concatenate([part.colours, np.ones((len(v), 1))], axis=1).astype(np.float32)
@@ -90,6 +95,14 @@ def fabric_material(name: str, d: dict):
     nodes, links = nt.nodes, nt.links
     bsdf = nodes["Principled BSDF"]
     alb = _tex(nodes, d["albedo"], "sRGB")
+    if d.get("albedo_uv"):
+        # the garment texture (gcd mode): the mesh's own UVs, the image's colour without its
+        # alpha (GCD's fills are stored at alpha 166), no repeat past the layout's border
+        uvn = nodes.new("ShaderNodeUVMap")
+        uvn.uv_map = d["albedo_uv"]
+        links.new(uvn.outputs["UV"], alb.inputs["Vector"])
+        alb.extension = "EXTEND"
+        alb.image.alpha_mode = "NONE"
     hsv = nodes.new("ShaderNodeHueSaturation")
     hsv.inputs["Hue"].default_value = (0.5 + d["tint"]["hue_shift"]) % 1.0
     hsv.inputs["Saturation"].default_value = d["tint"]["saturation"]
