@@ -133,7 +133,9 @@ def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, ba
         click.echo(f"{len(plan.todo)} to render, {len(plan.done)} done already"
                    + (f", {len(plan.failed_before)} failed before (--retry-failed retries them)"
                       if plan.failed_before else "")
-                   + (f", {len(plan.recovered)} recovered" if plan.recovered else ""), err=True)
+                   + (f", {len(plan.recovered)} recovered" if plan.recovered else "")
+                   + (f", {len(plan.restyle)} of them rendered before in another garment texture "
+                      "mode (replaced)" if plan.restyle else ""), err=True)
         nonlocal bar
         if sys.stderr.isatty() and plan.todo:
             from tqdm import tqdm

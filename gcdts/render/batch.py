@@ -10,6 +10,7 @@ removed; one run at a time per dataset (a lock file).
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import shutil
 import time
@@ -30,6 +31,8 @@ from gcdts.render.template import TemplateError, load_template
 
 # Settings that never change a pixel: a rerun may differ in these.
 RUNTIME_KEYS = ("texture_cache",)
+# Settings added after datasets were rendered without them: the value those datasets had.
+ADDED_DEFAULTS = {"garment_texture": "tileable"}
 
 
 def is_rendered(sample_dir: Path) -> bool:
@@ -85,7 +88,7 @@ def config_differences(old: dict, new: dict) -> list[str]:
     for k in sorted(set(os_) | set(ns)):
         if k in RUNTIME_KEYS:
             continue
-        if os_.get(k) != ns.get(k):
+        if os_.get(k, ADDED_DEFAULTS.get(k)) != ns.get(k, ADDED_DEFAULTS.get(k)):
             diffs.append(k)
     if old.get("templates") != new.get("templates"):
         diffs.append("templates (content)")
@@ -99,10 +102,26 @@ class Plan:
     failed_before: list[str] = field(default_factory=list)
     recovered: list[str] = field(default_factory=list)
     blocked: dict[str, str] = field(default_factory=dict)
+    restyle: list[str] = field(default_factory=list)    # rendered in another garment texture mode
+
+
+def rendered_mode(sample_dir: Path, record: dict | None) -> str:
+    """The garment texture mode a rendered sample has: from its last ``done`` render line, else
+    from its ``scene.json`` (a sample recovered without a line), "tileable" when neither says."""
+    if record and record.get("status") == "done":
+        return record.get("garment_texture", "tileable")
+    try:
+        scene = json.loads((sample_dir / "scene.json").read_text())
+        return (scene.get("render") or {}).get("garment_texture", "tileable")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return "tileable"
 
 
 def plan_run(ds: Dataset, garment_roots, only=(), retry_failed=False, limit=None,
-             shard: tuple[int, int] | None = None) -> Plan:
+             shard: tuple[int, int] | None = None, garment_texture: str = "tileable") -> Plan:
+    """What to do with every garment folder under the roots. A sample rendered in another
+    garment texture mode than ``garment_texture`` is rendered again (it replaces the old one):
+    the mode decides every garment pixel, so it is part of what a rendered sample is made of."""
     folders = find_garment_folders(garment_roots)
     by_id = {f.name: f for f in folders}
     if shard is not None:
@@ -118,6 +137,10 @@ def plan_run(ds: Dataset, garment_roots, only=(), retry_failed=False, limit=None
         sdir = ds.sample_dir(sid)
         if sdir.exists():
             if is_rendered(sdir):
+                if rendered_mode(sdir, latest.get(sid)) != garment_texture:
+                    plan.restyle.append(sid)
+                    plan.todo.append((sid, by_id[sid]))
+                    continue
                 if latest.get(sid, {}).get("status") != "done":
                     plan.recovered.append(sid)
                 plan.done.append(sid)
@@ -184,10 +207,15 @@ def render_dataset(garment_roots, out, config: RenderConfig, *, workers=1, threa
                 if diffs:
                     raise DatasetError("this dataset was rendered with other settings ("
                                        + ", ".join(diffs) + "): render into a new --out, or pass "
-                                       "--force-config to mix them", file=root / "dataset.json")
+                                       "--force-config to mix them" + (
+                                           " (samples of another garment texture mode are then "
+                                           "rendered again, replacing the old ones)"
+                                           if "garment_texture" in diffs else ""),
+                                       file=root / "dataset.json")
         ds = open_dataset(root, create=True, config=record, stage=STAGE)
         clean_dead_staging(ds)
-        plan = plan_run(ds, garment_roots, only, retry_failed, limit, shard)
+        plan = plan_run(ds, garment_roots, only, retry_failed, limit, shard,
+                        config.garment_texture)
         for sid in plan.recovered:
             ds.manifest.append({"id": sid, "stage": STAGE, "status": "done",
                                 **recover_record(ds.sample_dir(sid))})
@@ -201,8 +229,10 @@ def render_dataset(garment_roots, out, config: RenderConfig, *, workers=1, threa
         if on_start:
             on_start(plan)
         n_threads = threads or max(1, (os.cpu_count() or 1) // max(1, workers))
+        restyle = set(plan.restyle)
         items = [WorkItem(sid, {"garment_dir": str(folder), "dataset": str(root),
-                                "config": config.to_dict(), "threads": n_threads})
+                                "config": config.to_dict(), "threads": n_threads,
+                                "replace": sid in restyle})
                  for sid, folder in plan.todo]
         sources = {sid: str(folder) for sid, folder in plan.todo}
         pool = WorkerPool("gcdts.render.job:worker_task", workers=workers,

@@ -85,9 +85,11 @@ def _garment_texture(subject, scene: dict, runtime: dict, scratch: Path) -> Path
 
 
 def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: RenderConfig,
-                  threads: int = 1) -> dict:
+                  threads: int = 1, replace: bool = False) -> dict:
     """Render ``garment_dir`` into ``dataset_root/samples/<id>``; returns the manifest fields
-    (``seconds``, ``files``, ``image_stats``, ``timings`` per view, ``source``, ``body``)."""
+    (``seconds``, ``files``, ``image_stats``, ``timings`` per view, ``source``, ``body``,
+    ``garment_texture``). ``replace``: swap out an existing ``samples/<id>`` (a sample rendered
+    in another garment texture mode; its annotation files go with it)."""
     t0 = time.perf_counter()
     seconds = {}
     subject = load_subject(garment_dir, config.body_dirs)
@@ -123,7 +125,7 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
         geometry = build_geometry(subject, scene, colours)
         seconds["textures"] = time.perf_counter() - t
 
-        with ds.staging(subject.sample_id) as tmp:
+        with ds.staging(subject.sample_id, replace=replace) as tmp:
             tmp = Path(tmp)
             t = time.perf_counter()
             from gcdts.render.blender.engine import render_views
@@ -158,7 +160,7 @@ def worker_task(payload: dict) -> dict:
     """Executor entry point: ``{"garment_dir", "dataset", "config", "threads"}``."""
     config = RenderConfig.from_dict(payload["config"])
     return render_sample(payload["garment_dir"], payload["dataset"], config,
-                         int(payload.get("threads", 1)))
+                         int(payload.get("threads", 1)), bool(payload.get("replace", False)))
 
 
 def recover_record(sample_dir: Path) -> dict:
@@ -169,4 +171,5 @@ def recover_record(sample_dir: Path) -> dict:
             "image_stats": image_stats(sample_dir / "views"),
             "body": {"source": scene["body"]["source"], "licence": scene["body"]["licence"],
                      "appearance": scene["body"]["appearance"]["kind"]},
+            "garment_texture": (scene.get("render") or {}).get("garment_texture", "tileable"),
             "recovered": True}
