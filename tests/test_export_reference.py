@@ -193,10 +193,10 @@ def test_torn_samples_are_reported_and_the_rest_exported(tiny_dataset, tmp_path)
                                             "error": {"type": "X", "message": "boom"}})
     with open(ds / "samples" / stale / "cameras.json", "a") as fh:      # render changed since
         fh.write("\n")
-    # a sample rendered in the (future) original-texture mode goes to render_output_ori_texture
+    # a sample rendered with GCD's garment texture goes to render_output_ori_texture
     scene_path = ds / "samples" / scene_orig / "scene.json"
     scene = json.loads(scene_path.read_text())
-    scene["render"] = {"texture_mode": "original"}
+    scene["render"] = {"garment_texture": "gcd"}
     scene_path.write_text(json.dumps(scene))
 
     out = tmp_path / "rw"
@@ -222,6 +222,75 @@ def test_torn_samples_are_reported_and_the_rest_exported(tiny_dataset, tmp_path)
     assert {f["id"] for f in info["last_run"]["failed"]} == {no_npz, failed_line, stale}
 
 
+def _paired_copy(tiny_dataset: Path, dst: Path, mode: str = "gcd") -> Path:
+    """A copy of the dataset whose samples say they were rendered with garment texture ``mode``
+    and whose views differ (inverted), each with a render line recording the new images."""
+    from gcdts.dataset.store import sha256_file
+    shutil.copytree(tiny_dataset, dst)
+    man = Manifest(dst / "manifest.jsonl")
+    for sdir in sorted((dst / "samples").iterdir()):
+        scene_path = sdir / "scene.json"
+        scene = json.loads(scene_path.read_text())
+        scene["render"] = {**scene.get("render", {}), "garment_texture": mode}
+        scene_path.write_text(json.dumps(scene))
+        files = {}
+        for v in VIEWS:
+            png = sdir / "views" / f"{v}.png"
+            Image.fromarray(255 - np.asarray(Image.open(png).convert("RGB"))).save(png)
+            files[f"views/{v}.png"] = sha256_file(png)
+        man.append({"id": sdir.name, "stage": "render", "status": "done", "files": files,
+                    "garment_texture": mode})
+    return dst
+
+
+def test_paired_dataset_exports_both_texture_modes(tiny_dataset, tmp_path):
+    ds, out = tiny_dataset, tmp_path / "rw"
+    pds = _paired_copy(tiny_dataset, tmp_path / "gcd_ds")
+    code, text = export(ds, out, "--paired", pds)
+    assert code == 0, text
+    ids = sorted(p.name for p in (ds / "samples").iterdir())
+    for sid in ids:
+        check_sample(ds, out, sid)                                   # tileable: ours, as before
+        ori = out / sid / "render_output_ori_texture" / "rgb"
+        names = sorted(p.name for p in ori.iterdir())
+        assert names == ["0_front.png", "1_back.png", "2_left.png", "3_right.png"]
+        for n, v in zip(names, VIEWS):
+            assert (ori / n).read_bytes() == (pds / "samples" / sid / "views" / f"{v}.png").read_bytes()
+            assert (ori / n).read_bytes() != (out / sid / "render_output" / "rgb" / n).read_bytes()
+    info = json.loads((out / "reweaver_reference.json").read_text())
+    assert info["source"]["paired"] == str(pds.resolve())
+    code, text = export(ds, out, "--paired", pds)
+    assert code == 0 and f"0 exported, {len(ids)} already current" in text
+    # a changed paired view is part of the inputs: that sample alone is exported again
+    sid = ids[0]
+    png = pds / "samples" / sid / "views" / "left.png"
+    Image.fromarray(np.zeros((56, 56, 3), np.uint8)).save(png)
+    from gcdts.dataset.store import sha256_file
+    Manifest(pds / "manifest.jsonl").append({"id": sid, "stage": "render", "status": "done",
+                                             "garment_texture": "gcd", "files": {
+                                                 f"views/{v}.png": sha256_file(pds / "samples" / sid / "views" / f"{v}.png")
+                                                 for v in VIEWS}})
+    code, text = export(ds, out, "--paired", pds)
+    assert code == 0 and f"1 exported, {len(ids) - 1} already current" in text
+    assert (out / sid / "render_output_ori_texture" / "rgb" / "2_left.png").read_bytes() == png.read_bytes()
+    # defects, one per sample: other cameras, not in the paired dataset
+    with open(pds / "samples" / ids[1] / "cameras.json", "a") as fh:
+        fh.write("\n")
+    shutil.rmtree(pds / "samples" / ids[2])
+    code, text = export(ds, tmp_path / "rw2", "--paired", pds)
+    assert code == 1
+    fails = [ln for ln in text.splitlines() if ln.startswith("FAIL")]
+    assert len(fails) == 2, text
+    assert any(ids[1] in ln and "cameras.json differs" in ln for ln in fails)
+    assert any(ids[2] in ln and "not rendered in the --paired dataset" in ln for ln in fails)
+    # the same mode twice is refused per sample; the dataset itself is refused up front
+    same = _paired_copy(tiny_dataset, tmp_path / "tileable_again", mode="tileable")
+    code, text = export(ds, tmp_path / "rw3", "--paired", same)
+    assert code == 1 and text.count("--paired needs the other mode") == len(ids)
+    code, text = export(ds, tmp_path / "rw4", "--paired", ds)
+    assert code == 2 and "names the dataset itself" in text
+
+
 def test_names_roots_and_modes_are_checked(tiny_dataset, tmp_path):
     for bad in ["../x", "a/b", ".hidden", "a\nb", "train.txt", "reweaver_reference.json", ""]:
         with pytest.raises(GcdtsError):
@@ -242,10 +311,10 @@ def test_names_roots_and_modes_are_checked(tiny_dataset, tmp_path):
     assert code == 1 and "not written by gcdts export" in text
     # view folders and names
     assert rr.texture_mode({}) == "tileable"
-    assert rr.view_sets(ds, {"render": {"texture_mode": "original"}}) == [
+    assert rr.view_sets(ds, {"render": {"garment_texture": "gcd"}}) == [
         ("views", "render_output_ori_texture")]
     with pytest.raises(rr.ExportError):
-        rr.texture_mode({"render": {"texture_mode": "psychedelic"}})
+        rr.texture_mode({"render": {"garment_texture": "psychedelic"}})
     many = [f"v{i}" for i in range(12)]
     assert sorted(rr.view_file_names(many)) == rr.view_file_names(many)
 

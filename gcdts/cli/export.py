@@ -22,7 +22,11 @@ def _fmt(values) -> str:
               help="Export one split (and write its list file), or all of them plus all.txt "
                    "[default: train, val and test, their three list files].")
 @click.option("--force", is_flag=True, help="Re-export samples that are already current.")
-def export_cmd(dataset, layout, out, split, force):
+@click.option("--paired", type=click.Path(exists=True, file_okay=False), default=None,
+              help="A second dataset: the same garments rendered in the other --garment-texture "
+                   "mode (same seed and cameras). Each sample then gets both view folders: "
+                   "render_output/ (tileable) and render_output_ori_texture/ (gcd).")
+def export_cmd(dataset, layout, out, split, force, paired):
     """Write DATASET in another codebase's layout.
 
     \b
@@ -30,6 +34,9 @@ def export_cmd(dataset, layout, out, split, force):
         ROOT/<id>/render_output/rgb/<i>_<view>.png, ROOT/<id>/<id>_2d_panel.json,
         ROOT/<id>/<id>_3d_geo.npz, list files ROOT/<split>.txt and ROOT/reweaver_reference.json
         (source, image mean/std for the reader's config, counts). docs/format.md has the mapping.
+        A dataset rendered with --garment-texture gcd goes to render_output_ori_texture/rgb.
+    gcdts export TILEABLE_DS --layout reweaver-reference --out ROOT --paired GCD_DS
+        both folders per sample (annotations, splits and image mean/std from TILEABLE_DS).
 
     Only samples that are rendered and annotated (last manifest lines done) with a current
     annotation are exported. Samples already exported from the same inputs are skipped unless
@@ -53,7 +60,8 @@ def export_cmd(dataset, layout, out, split, force):
             bar.update(1)
 
     try:
-        summary = export_dataset(dataset, out, split=split, force=force, on_result=on_result)
+        summary = export_dataset(dataset, out, split=split, force=force, on_result=on_result,
+                                 paired=paired)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)

@@ -151,6 +151,50 @@ def check_sample(folder: Path, sid: str, render_rec: dict | None, ann_rec: dict 
     return {"meta": meta, "scene": scene, "sets": sets, "inputs": inputs}
 
 
+PAIRED = "paired"          # label of the --paired dataset's views in sets and inputs
+
+
+def check_paired(pfolder: Path, prec: dict | None, folder: Path, check: dict) -> None:
+    """Add the --paired dataset's renders of this sample to ``check`` (sets and inputs), or
+    raise ExportError: the sample must be rendered there (last render line done, views as
+    recorded), in the *other* garment texture mode, with byte-identical ``cameras.json`` and
+    ``garment.ply`` (the same garment seen by the same cameras, so our annotation describes
+    those images too)."""
+    if not pfolder.is_dir():
+        raise rr.ExportError("not rendered in the --paired dataset", file=pfolder)
+    if prec is None or prec.get("status") != "done":
+        raise rr.ExportError("last render line of the --paired dataset is "
+                             f"{(prec or {}).get('status')!r}", file=pfolder)
+    try:
+        pscene = json.loads((pfolder / "scene.json").read_text())
+    except (OSError, json.JSONDecodeError) as exc:
+        raise rr.ExportError(f"cannot read scene.json: {exc}", file=pfolder / "scene.json") from None
+    mode, pmode = rr.texture_mode(check["scene"]), rr.texture_mode(pscene)
+    if mode == pmode:
+        raise rr.ExportError(f"both datasets rendered this sample with the {mode!r} garment "
+                             "texture: --paired needs the other mode", file=pfolder)
+    for name in ("cameras.json", "garment.ply"):
+        a, b = folder / name, pfolder / name
+        if not b.is_file():
+            raise rr.ExportError(f"missing {name}", file=pfolder)
+        if sha256_file(a) != sha256_file(b):
+            raise rr.ExportError(f"{name} differs from the dataset's: not the same garment and "
+                                 "cameras (render both datasets from the same garments with the "
+                                 "same --seed and camera and body settings)", file=b)
+    rendered = prec.get("files") or {}
+    for v in VIEWS:
+        rel = f"views/{v}.png"
+        p = pfolder / rel
+        if not p.is_file():
+            raise rr.ExportError(f"missing {rel}", file=pfolder)
+        sha = sha256_file(p)
+        if rel in rendered and rendered[rel] != sha:
+            raise rr.ExportError(f"{rel} is not the image the last render line records", file=p)
+        check["inputs"][f"{PAIRED}/{rel}"] = sha
+    check["sets"].append((PAIRED, rr.VIEW_FOLDERS[pmode]))
+    check["paired_folder"] = pfolder
+
+
 def export_digest(check: dict) -> str:
     return _hash_digest({"exporter": rr.EXPORTER_VERSION, "layout": rr.LAYOUT,
                          "sets": [list(s) for s in check["sets"]], "inputs": check["inputs"]})
@@ -183,8 +227,9 @@ def _write_sample(tmp: Path, sid: str, folder: Path, check: dict) -> dict[str, s
     out: dict[str, bytes | Path] = {rr.geo_name(sid): rr.geo_bytes(geo),
                                     rr.panel_name(sid): rr.panel_bytes(panels)}
     for ours, theirs in check["sets"]:
+        src = check["paired_folder"] / "views" if ours == PAIRED else folder / ours
         for v, fname in zip(VIEWS, rr.view_file_names(VIEWS)):
-            out[f"{theirs}/{rr.RGB_SUBFOLDER}/{fname}"] = folder / ours / f"{v}.png"
+            out[f"{theirs}/{rr.RGB_SUBFOLDER}/{fname}"] = src / f"{v}.png"
     hashes = {}
     for rel, src in out.items():
         dst = tmp / rel
@@ -209,14 +254,17 @@ def _rename_into_place(tmp: Path, final: Path, staging: Path) -> None:
 
 
 def export_sample(dataset_root: Path, out: Path, sid: str, render_rec, ann_rec,
-                  force: bool = False) -> dict:
-    """Export sample ``sid``; returns its record (status "done", "skipped" or "failed")."""
+                  force: bool = False, paired: tuple[Path, dict | None] | None = None) -> dict:
+    """Export sample ``sid``; returns its record (status "done", "skipped" or "failed").
+    ``paired``: (the --paired dataset's root, its last render line for ``sid``)."""
     t0 = time.perf_counter()
     rec = {"id": sid, "stage": STAGE, "source": str(dataset_root / "samples" / sid)}
     try:
         check_export_name(sid)
         folder = dataset_root / "samples" / sid
         check = check_sample(folder, sid, render_rec, ann_rec)
+        if paired is not None:
+            check_paired(paired[0] / "samples" / sid, paired[1], folder, check)
         digest = export_digest(check)
         final = out / sid
         if final.exists() and _marker(final) is None:
@@ -233,6 +281,7 @@ def export_sample(dataset_root: Path, out: Path, sid: str, render_rec, ann_rec,
             hashes = _write_sample(tmp, sid, folder, check)
             marker = {"exporter": rr.EXPORTER_VERSION, "layout": rr.LAYOUT,
                       "generator": f"gcdts {__version__}", "id": sid, "source": str(folder),
+                      **({"paired_source": str(check["paired_folder"])} if paired else {}),
                       "inputs": check["inputs"], "inputs_digest": digest, "files": hashes}
             (tmp / rr.MARKER).write_text(json.dumps(marker, indent=1) + "\n")
             t2 = time.perf_counter()
@@ -296,8 +345,14 @@ def _read_splits(root: Path) -> dict[str, list[str]]:
 
 
 def export_dataset(dataset, out, split: str | None = None, force: bool = False,
-                   on_result=lambda rec: None) -> ExportSummary:
+                   on_result=lambda rec: None, paired=None) -> ExportSummary:
     """Export the dataset at ``dataset`` into ``out`` in the reference layout.
+
+    ``paired``: a second dataset with the same samples rendered in the other garment texture
+    mode (same garments, seed, cameras); each sample then gets both view folders
+    (``render_output/`` for tileable, ``render_output_ori_texture/`` for gcd), and a sample the
+    paired dataset lacks (or renders differently) fails with the reason. Splits, annotations and
+    image statistics come from ``dataset``.
 
     ``split``: "train", "val" or "test" exports that split and writes its list file; "all"
     exports every split and writes the three list files and ``all.txt``; None (the default)
@@ -309,6 +364,15 @@ def export_dataset(dataset, out, split: str | None = None, force: bool = False,
     if out == src or src / "samples" in (out, *out.parents):
         raise DatasetError("the export root must not be the dataset itself or inside its "
                            "samples/", file=out)
+    pds = None
+    if paired is not None:
+        pds = open_dataset(paired)
+        psrc = pds.root.resolve()
+        if psrc == src:
+            raise DatasetError("--paired names the dataset itself", file=psrc)
+        if out == psrc or psrc / "samples" in (out, *out.parents):
+            raise DatasetError("the export root must not be the --paired dataset or inside "
+                               "its samples/", file=out)
     stats = read_image_stats(ds.root)
     splits = _read_splits(ds.root)
     wanted = SPLITS if split in (None, "all") else (split,)
@@ -319,6 +383,7 @@ def export_dataset(dataset, out, split: str | None = None, force: bool = False,
         manifest = Manifest(out / MANIFEST)
         render = ds.manifest.latest(stage="render")
         annot = ds.manifest.latest(stage="annotate")
+        prender = pds.manifest.latest(stage="render") if pds is not None else {}
         ids: list[str] = []
         seen = set()
         for s in wanted:
@@ -347,7 +412,8 @@ def export_dataset(dataset, out, split: str | None = None, force: bool = False,
             on_result(rec)
 
         for sid in ids:
-            take(export_sample(src, out, sid, render.get(sid), annot.get(sid), force))
+            take(export_sample(src, out, sid, render.get(sid), annot.get(sid), force,
+                               None if pds is None else (pds.root.resolve(), prender.get(sid))))
         for sid in unsplit:
             take({"id": sid, "stage": STAGE, "source": str(src / "samples" / sid),
                   "status": "failed", "error": {"type": "ExportError", "message":
@@ -371,7 +437,8 @@ def export_dataset(dataset, out, split: str | None = None, force: bool = False,
             "layout": rr.LAYOUT, "exporter": rr.EXPORTER_VERSION,
             "generator": f"gcdts {__version__}",
             "written": time.strftime("%Y-%m-%dT%H:%M:%SZ", time.gmtime()),
-            "source": {"dataset": str(src), "format_version": ds.info.get("format_version")},
+            "source": {"dataset": str(src), "format_version": ds.info.get("format_version"),
+                       **({"paired": str(pds.root.resolve())} if pds is not None else {})},
             "image_stats": {"mean": stats["mean"], "std": stats["std"],
                             "computed_over": stats.get("computed_over"),
                             "values": "RGB, 8-bit / 255 (in [0, 1])"},
@@ -389,5 +456,5 @@ def export_dataset(dataset, out, split: str | None = None, force: bool = False,
     return summary
 
 
-__all__ = ["ExportSummary", "check_export_name", "check_sample", "export_dataset",
+__all__ = ["ExportSummary", "check_export_name", "check_paired", "check_sample", "export_dataset",
            "export_sample", "read_image_stats"]

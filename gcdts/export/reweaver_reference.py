@@ -5,6 +5,9 @@ its arrays is made from ours. The mapping (and every frame change) is documented
 One sample ``<name>`` (= our sample id) under the export root::
 
     <name>/render_output/rgb/<i>_<view>.png   our views/<view>.png, byte for byte, VIEWS order
+                                              (tileable garment texture)
+    <name>/render_output_ori_texture/rgb/...  the same for a ``gcd`` garment texture render
+                                              (the dataset's own or the --paired one's)
     <name>/<name>_2d_panel.json               panel names, per-panel normalised edge points
     <name>/<name>_3d_geo.npz                  patch points, labels, patch–curve matrix, curves
     <name>/.gcdts_export.json                 our marker: inputs digest and output hashes
@@ -27,13 +30,14 @@ from gcdts.errors import GcdtsError
 LAYOUT = "reweaver-reference"
 EXPORTER_VERSION = 1          # bump whenever the same inputs would give different files
 
-# Render texture mode → the folder the reference reader expects that mode's views in. A mode is
-# read from the sample's scene.json (``scene["render"]["texture_mode"]``) and defaults to
-# "tileable" (every render gcdts makes today). Adding a mode = one line here, plus the renderer
-# recording it (and, for a sample holding several modes, an entry in ``view_sets``).
+# Render garment texture mode → the folder the reference reader expects that mode's views in.
+# A sample's mode is read from its scene.json (``scene["render"]["garment_texture"]``, written by
+# ``gcdts render --garment-texture``) and defaults to "tileable" (renders made before the option).
+# One dataset holds one mode; ``gcdts export --paired OTHER`` adds the same samples' views from a
+# dataset rendered in the other mode (:func:`gcdts.export.batch.check_paired`).
 VIEW_FOLDERS = {
     "tileable": "render_output",                  # our tileable fabric textures
-    "original": "render_output_ori_texture",      # GCD's own garment textures (future render mode)
+    "gcd": "render_output_ori_texture",           # GCD's own garment textures
 }
 DEFAULT_TEXTURE_MODE = "tileable"
 RGB_SUBFOLDER = "rgb"
@@ -63,18 +67,18 @@ def view_file_names(views=VIEWS) -> list[str]:
 
 
 def texture_mode(scene: dict) -> str:
-    """The render texture mode a sample's ``scene.json`` records (default: tileable)."""
-    mode = (scene.get("render") or {}).get("texture_mode") if isinstance(scene, dict) else None
+    """The garment texture mode a sample's ``scene.json`` records (default: tileable)."""
+    mode = (scene.get("render") or {}).get("garment_texture") if isinstance(scene, dict) else None
     mode = mode or DEFAULT_TEXTURE_MODE
     if mode not in VIEW_FOLDERS:
-        raise ExportError(f"unknown render texture mode {mode!r} in scene.json (known: "
+        raise ExportError(f"unknown garment texture mode {mode!r} in scene.json (known: "
                           f"{', '.join(sorted(VIEW_FOLDERS))})")
     return mode
 
 
 def view_sets(sample_dir: Path, scene: dict) -> list[tuple[str, str]]:
-    """[(our views folder inside the sample, the reference layout's folder)]: one pair per set
-    of renders a sample holds. Today a sample holds one set (``views/``) in one texture mode."""
+    """[(our views folder inside the sample, the reference layout's folder)]: a sample holds one
+    set of renders (``views/``) in one garment texture mode."""
     return [("views", VIEW_FOLDERS[texture_mode(scene)])]
 
 
