@@ -19,7 +19,11 @@ from gcdts.errors import GcdtsError
               help="TOML file overriding default thresholds (names as in qa.json 'thresholds').")
 @click.option("--workers", type=int, default=2, show_default=True, help="Checker processes.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of --sample and the random picks.")
-def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed):
+@click.option("--paired", type=click.Path(exists=True, file_okay=False), default=None,
+              help="A dataset of the same garments rendered with the other --garment-texture: "
+                   "the seam-cue figure of both modes on the same samples and views, and one "
+                   "sample's two renders side by side.")
+def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired):
     """Check a GCD-TS dataset and write report.html (self-contained) and qa.json.
 
     Counts and failure reasons from the manifest, timing and throughput, topology against the
@@ -30,7 +34,7 @@ def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed):
     from gcdts.qa import load_thresholds, run_qa
     try:
         res = run_qa(dataset, out, load_thresholds(thresholds), n_sample, workers, seed,
-                     progress=sys.stderr.isatty())
+                     progress=sys.stderr.isatty(), paired=paired)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
@@ -40,5 +44,14 @@ def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed):
                f"{res.n_warnings} with warnings only")
     for k, n in res.summary["flags"].items():
         click.echo(f"  {k}: {n}")
+    sc = res.summary.get("seam_cue", {})
+    for mode, d in sc.get("by_mode", {}).items():
+        st = d["per_view"]
+        if st.get("n"):
+            click.echo(f"seam cue ({mode}): median {st['median']:.3f} over {st['n']} views")
+    p = sc.get("paired") or {}
+    if p.get("views_in_both_modes"):
+        click.echo(f"seam cue gcd / tileable on the same views: median quotient "
+                   f"{p['median_quotient_gcd_over_tileable']:.3f} ({p['views_in_both_modes']} views)")
     click.echo(f"report: {res.out_dir / 'report.html'}\nfigures: {res.out_dir / 'qa.json'}")
     sys.exit(res.exit_code(fail_on))

@@ -116,6 +116,14 @@ class Aggregator:
         self.with_views = 0
         # paired per-sample figures for scatter plots (bounded reservoir of tuples)
         self.pairs: list[tuple[float, float, float, float]] = []
+        # seam-cue figure per garment texture mode: per sample (median of views) and per view;
+        # with a paired dataset also (id, view, this dataset's ratio, the paired one's)
+        self.seam_sample: dict[str, Stat] = defaultdict(lambda: Stat(seed))
+        self.seam_view: dict[str, Stat] = defaultdict(lambda: Stat(seed))
+        self.seam_pairs: list[tuple[str, str, float, float, str, str]] = []
+        self.n_seam_pairs = 0
+        self.modes: Counter = Counter()
+        self.side_by_side: str | None = None          # first sample seen in both datasets
 
     def _keep_sample(self, items: list, cap: int, x) -> None:
         """Reservoir sampling: ``items`` stays a uniform sample of at most ``cap`` of the
@@ -126,6 +134,28 @@ class Aggregator:
             j = int(self._rng.integers(0, self.n_checked))
             if j < cap:
                 items[j] = x
+
+    def add_seam_cue(self, sid: str, mode: str, views: dict[str, float],
+                     paired: dict | None = None) -> None:
+        """One sample's per-view seam-cue ratios in ``mode`` (and, with ``paired`` =
+        ``{"garment_texture", "seam_leak_views"}``, the same sample's in the paired dataset)."""
+        self.modes[mode] += 1
+        if views:
+            self.seam_view[mode].extend(views.values())
+            self.seam_sample[mode].add(float(np.median(list(views.values()))))
+        if not paired:
+            return
+        pmode, pviews = paired["garment_texture"], paired.get("seam_leak_views") or {}
+        self.modes[f"{pmode} (paired)"] += 1
+        if pviews:
+            self.seam_view[pmode].extend(pviews.values())
+            self.seam_sample[pmode].add(float(np.median(list(pviews.values()))))
+        if self.side_by_side is None and views and pviews:
+            self.side_by_side = sid
+        for v in sorted(set(views) & set(pviews)):
+            self.n_seam_pairs += 1
+            if len(self.seam_pairs) < 20000:
+                self.seam_pairs.append((sid, v, float(views[v]), float(pviews[v]), mode, pmode))
 
     def add(self, r: dict):
         self.n_checked += 1
@@ -146,6 +176,10 @@ class Aggregator:
         self._keep_sample(self.pairs, 5000, pair)
         for k, xs in r.get("values", {}).items():
             self.values[k].extend(xs)
+        if views or r.get("paired"):
+            self.add_seam_cue(sid, r.get("garment_texture", "tileable"),
+                              {n: v["seam_leak"] for n, v in views.items() if "seam_leak" in v},
+                              r.get("paired"))
         for check, (key, sign) in WORST.items():
             if key in m:
                 self.worst[check].add(sign * m[key], sid)

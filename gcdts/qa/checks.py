@@ -350,6 +350,43 @@ def seam_leak(rgb: np.ndarray, lab: np.ndarray, max_inside: int = 40000):
     return (acc / n_acc if n_acc else math.nan), (inn / n_in if n_in else math.nan), n_acc
 
 
+def seam_cue_ratio(rgb: np.ndarray, lab: np.ndarray) -> float | None:
+    """The seam-cue figure of one view: (mean colour jump across panel seams + 1) / (mean jump
+    inside panels + 1), 0–255 units; None with fewer than 20 seam pixel pairs in view."""
+    across, inside, n_acc = seam_leak(rgb, lab)
+    if n_acc >= 20 and math.isfinite(inside):
+        return (across + 1.0) / (inside + 1.0)
+    return None
+
+
+def garment_texture_of(folder: Path) -> str:
+    """The garment texture mode ``scene.json`` records ("tileable" when it says none)."""
+    try:
+        scene = json.loads((Path(folder) / "scene.json").read_text())
+        return str((scene.get("render") or {}).get("garment_texture") or "tileable")
+    except (OSError, json.JSONDecodeError, AttributeError):
+        return "tileable"
+
+
+def seam_cue_views(folder: str | Path) -> dict[str, float]:
+    """{view: seam-cue ratio} of a rendered sample's RGB views and index maps (the figure
+    :func:`check_sample` computes, alone: for a paired dataset of the same samples)."""
+    folder = Path(folder)
+    out = {}
+    for v in VIEWS:
+        try:
+            rgb = read_rgb(folder / "views" / f"{v}.png")
+            lab = read_index(folder / "views" / f"{v}_panels.png")
+        except GcdtsError:
+            continue
+        if rgb.shape[:2] != lab.shape:
+            continue
+        r = seam_cue_ratio(rgb, lab)
+        if r is not None:
+            out[v] = r
+    return out
+
+
 def _panel_proximity(mesh_path: Path, body_path: Path | None = None):
     """A function ``(points [M, 3], panels [M], radius) → [M] bool``, true where panel
     ``panels[i]`` of a rendered sample's ``garment.ply`` (metres, per-vertex ``panel``) has a
@@ -452,9 +489,9 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds) -> set[str]:
             _flag(out, "depth", "warning", f"view {name}: depth is not finite exactly on the foreground "
                   f"({int(np.sum(np.isfinite(depth[~fg])))} background pixels with a depth, "
                   f"{int(np.sum(~np.isfinite(depth[fg])))} foreground pixels without)")
-        across, inside, n_acc = seam_leak(rgb, lab)
-        if n_acc >= 20 and math.isfinite(inside):
-            v["seam_leak"] = (across + 1.0) / (inside + 1.0)
+        ratio = seam_cue_ratio(rgb, lab)
+        if ratio is not None:
+            v["seam_leak"] = ratio
             leak.append(v["seam_leak"])
         boundary = label_boundaries(lab)
         if a is not None and "curve_pixels" in a and vi < a["curve_pixels"].shape[0]:
@@ -524,8 +561,11 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds) -> set[str]:
         m["seam_leak"] = float(np.median(leak))
         out["values"]["seam_leak"] = leak
         if m["seam_leak"] > th.seam_leak_ratio:
+            why = ("(expected: rendered with GCD's garment texture, which outlines every panel)"
+                   if garment_texture_of(folder) == "gcd" else "the texture may show where the "
+                   "seams are")
             _flag(out, "seam_leak", "warning", f"colour jumps across seams are {m['seam_leak']:.1f}× those "
-                  "inside panels: the texture may show where the seams are")
+                  f"inside panels: {why}")
     return examined
 
 
@@ -607,7 +647,8 @@ def check_sample(folder: str | Path, th: Thresholds | None = None,
     folder = Path(folder)
     th = Thresholds() if th is None else th
     out = {"id": folder.name, "flags": [], "metrics": {}, "topology": {}, "coverage": {},
-           "views": {}, "values": {}, "has_views": (folder / "cameras.json").is_file()}
+           "views": {}, "values": {}, "has_views": (folder / "cameras.json").is_file(),
+           "garment_texture": garment_texture_of(folder)}
     out["disk_bytes"] = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     a = meta = None
     if (folder / "annotation.npz").is_file():

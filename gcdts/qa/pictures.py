@@ -153,3 +153,40 @@ def contact_sheet(folder: str | Path, caption: str = "") -> bytes | None:
     buf = io.BytesIO()
     sheet.save(buf, format="JPEG", quality=82)
     return buf.getvalue()
+
+
+def side_by_side(samples, caption: str = "", views=("front", "back"), px: int = 256) -> bytes | None:
+    """The same sample's renders from several datasets (e.g. the two garment texture modes)
+    side by side: for each ``(sample folder, label)`` its ``views``, each captioned with the
+    label, the view and its seam-cue ratio; JPEG bytes, None when no view can be read."""
+    from PIL import Image, ImageDraw
+
+    from gcdts.io.images import ImageError, read_index, read_rgb
+    from gcdts.qa.checks import seam_cue_ratio
+    tiles = []
+    for folder, label in samples:
+        for v in views:
+            try:
+                rgb = read_rgb(Path(folder) / "views" / f"{v}.png")
+                lab = read_index(Path(folder) / "views" / f"{v}_panels.png")
+            except ImageError:
+                continue
+            r = seam_cue_ratio(rgb, lab) if rgb.shape[:2] == lab.shape else None
+            im = Image.fromarray(rgb)
+            s = px / max(im.size)
+            im = im.resize((max(1, round(im.size[0] * s)), max(1, round(im.size[1] * s))), Image.BILINEAR)
+            tiles.append((im, f"{label} {v}" + (f"  seam cue {r:.2f}" if r is not None else "")))
+    if not tiles:
+        return None
+    h = max(t.size[1] for t, _ in tiles)
+    sheet = Image.new("RGB", (sum(t.size[0] for t, _ in tiles) + 4 * (len(tiles) - 1), h + 30), "white")
+    draw = ImageDraw.Draw(sheet)
+    x = 0
+    for t, text in tiles:
+        sheet.paste(t, (x, 30))
+        draw.text((x + 2, 16), text[:60], fill=(0, 0, 0))
+        x += t.size[0] + 4
+    draw.text((2, 2), caption[:120], fill=(0, 0, 0))
+    buf = io.BytesIO()
+    sheet.save(buf, format="JPEG", quality=85)
+    return buf.getvalue()

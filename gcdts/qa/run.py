@@ -17,7 +17,7 @@ from gcdts import __version__
 from gcdts.dataset import open_dataset
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
-from gcdts.qa.checks import check_sample
+from gcdts.qa.checks import check_sample, garment_texture_of, seam_cue_views
 from gcdts.qa.report import STAT_HEADER, Raw, esc, fmt, img, render_html, stat_rows, table
 from gcdts.qa.thresholds import Thresholds
 
@@ -43,9 +43,14 @@ class QAResult:
 
 
 def _check_one(args):
-    folder, th, nominal = args
+    folder, th, nominal, pfolder = args
     try:
-        return check_sample(folder, th, nominal)
+        r = check_sample(folder, th, nominal)
+        if pfolder is not None:
+            # the same sample in the paired dataset: only its seam-cue figure
+            r["paired"] = {"garment_texture": garment_texture_of(pfolder),
+                           "seam_leak_views": seam_cue_views(pfolder)}
+        return r
     except Exception as exc:           # a sample that crashes the checker is itself a finding
         return {"id": Path(folder).name, "flags": [{"check": "qa", "severity": "error",
                 "message": f"QA could not read this sample: {type(exc).__name__}: {exc}"}],
@@ -54,9 +59,18 @@ def _check_one(args):
 
 
 def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: Thresholds | None = None,
-           sample: int | None = None, workers: int = 2, seed: int = 0, progress: bool = False) -> QAResult:
+           sample: int | None = None, workers: int = 2, seed: int = 0, progress: bool = False,
+           paired: str | Path | None = None) -> QAResult:
+    """``paired``: a dataset of the same garments rendered in the other garment texture mode;
+    the report then gives the seam-cue figure of both modes on the same samples and views, and
+    one sample's two renders side by side."""
     th = thresholds or Thresholds()
     ds = open_dataset(dataset)
+    pds = open_dataset(paired) if paired is not None else None
+    if pds is not None and pds.root.resolve() == ds.root.resolve():
+        from gcdts.dataset.store import DatasetError
+        raise DatasetError("--paired names the dataset itself", file=pds.root)
+    pids = set(pds.sample_ids()) if pds is not None else set()
     info = ds.info
     out_dir = Path(out_dir) if out_dir else ds.root / "qa"
     out_dir.mkdir(parents=True, exist_ok=True)
@@ -71,7 +85,8 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     tmp = tempfile.NamedTemporaryFile("w", delete=False, dir=out_dir, suffix=".jsonl.tmp")
     n_err = n_warn = 0
     ranges, nominal = camera_rig_ranges(info)
-    jobs = ((str(ds.sample_dir(i)), th, nominal) for i in ids)
+    jobs = ((str(ds.sample_dir(i)), th, nominal,
+             str(pds.sample_dir(i)) if i in pids else None) for i in ids)
     bar = None
     if progress:
         from tqdm import tqdm
@@ -106,7 +121,9 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     n_err += len(failed_ids)
     summary = _summary(ds, info, man, agg, th, n_total, len(ids), n_err, n_warn, failed_total,
                        time.time() - t0)
+    summary["seam_cue"] = seam_cue_summary(agg, pds)
     parts = _sections(ds, summary, man, agg, th, info)
+    parts["leakage"] += seam_cue_section(ds, pds, summary["seam_cue"], agg)
     failed_stage = [(sid, man.failed[sid][0][0]) for sid in failed_ids]
     parts["flagged"] = flagged_table(tmp.name, failed_stage)
     # qa.json: summary, then the per-sample flags streamed from the temporary file.
@@ -169,6 +186,63 @@ def _summary(ds, info, man, agg, th, n_total, n_checked, n_err, n_warn, failed_t
                                  for a, b, c, d in agg.duplicates]},
         "worst": worst, "random_samples": sorted(agg.random_ids),
     }
+
+
+def seam_cue_summary(agg: Aggregator, pds) -> dict:
+    """The seam-cue figure per garment texture mode (per view and per sample) and, with a
+    paired dataset, on the same samples and views: each mode's median and the median of the
+    per-view quotient gcd / tileable (views where both datasets show seams)."""
+    out = {"by_mode": {m: {"per_view": agg.seam_view[m].summary(),
+                           "per_sample": agg.seam_sample[m].summary()}
+                       for m in sorted(agg.seam_view)},
+           "samples_by_mode": dict(sorted(agg.modes.items()))}
+    if pds is not None:
+        pairs = [p for p in agg.seam_pairs if {p[4], p[5]} == {"gcd", "tileable"}]
+        out["paired"] = {"dataset": str(pds.root.resolve()), "views_compared": agg.n_seam_pairs,
+                         "views_in_both_modes": len(pairs), "side_by_side": agg.side_by_side}
+        if pairs:
+            g = np.asarray([p[2] if p[4] == "gcd" else p[3] for p in pairs])
+            t = np.asarray([p[3] if p[4] == "gcd" else p[2] for p in pairs])
+            out["paired"].update({"median_gcd": float(np.median(g)),
+                                  "median_tileable": float(np.median(t)),
+                                  "median_quotient_gcd_over_tileable": float(np.median(g / t)),
+                                  "views_gcd_higher": float(np.mean(g > t))})
+    return out
+
+
+def seam_cue_section(ds, pds, sc: dict, agg: Aggregator) -> str:
+    """Report HTML: the seam-cue figure per texture mode, the paired comparison and one
+    sample's two renders side by side."""
+    rows = []
+    for m, d in sc["by_mode"].items():
+        for what in ("per_view", "per_sample"):
+            st = d[what]
+            if st.get("n"):
+                rows.append([m, what.replace("_", " "), st["n"], fmt(st["median"]), fmt(st["p05"]),
+                             fmt(st["p95"]), fmt(st["mean"])])
+    html = "<h4>seam-cue ratio per garment texture mode</h4>" + (
+        table(rows, ["garment texture", "over", "n", "median", "p05", "p95", "mean"]) if rows
+        else "<p class=muted>no rendered views</p>")
+    p = sc.get("paired")
+    if p is None:
+        return html + ("<p class=muted>Pass <code>--paired DATASET</code> (the same garments "
+                       "rendered with the other <code>--garment-texture</code>) to compare the "
+                       "two modes on the same samples and cameras.</p>")
+    html += f"<p>paired dataset: {esc(p['dataset'])}; views compared: {p['views_compared']}"
+    if p.get("views_in_both_modes"):
+        html += (f"; gcd / tileable on the same view: median quotient "
+                 f"{fmt(p['median_quotient_gcd_over_tileable'])}, gcd higher on "
+                 f"{p['views_gcd_higher'] * 100:.0f}% of views (medians {fmt(p['median_gcd'])} "
+                 f"vs {fmt(p['median_tileable'])})")
+    html += "</p>"
+    sid = p.get("side_by_side")
+    if sid:
+        pic = pictures.side_by_side([(ds.sample_dir(sid), garment_texture_of(ds.sample_dir(sid))),
+                                     (pds.sample_dir(sid), garment_texture_of(pds.sample_dir(sid)))],
+                                    sid)
+        if pic:
+            html += f"<div class=sheet>{img(pic, 'image/jpeg', sid)}</div>"
+    return html
 
 
 # --------------------------------------------------------------------------------- sections
