@@ -561,11 +561,11 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds) -> set[str]:
         m["seam_leak"] = float(np.median(leak))
         out["values"]["seam_leak"] = leak
         if m["seam_leak"] > th.seam_leak_ratio:
-            why = ("(expected: rendered with GCD's garment texture, which outlines every panel)"
-                   if garment_texture_of(folder) == "gcd" else "the texture may show where the "
-                   "seams are")
+            why = (" (expected: rendered with GCD's garment texture, one flat colour per panel)"
+                   if garment_texture_of(folder) == "gcd" else
+                   ": the texture may show where the seams are")
             _flag(out, "seam_leak", "warning", f"colour jumps across seams are {m['seam_leak']:.1f}× those "
-                  f"inside panels: {why}")
+                  f"inside panels{why}")
     return examined
 
 
