@@ -16,6 +16,11 @@ Usage:
 Prints a Markdown table: per group (GCD samples, built-in garments, all) the median seam-cue
 ratio of each mode over views, the median per-view quotient gcd / tileable and the share of
 views where gcd is higher; then one row per garment (median over its views).
+
+``--decompose``: also render the GCD samples with two edited copies of their texture (written
+under ``--out``; the inputs are only read): every fill one grey (outlines only) and every
+outline pixel given its nearest fill's colour (colours only), to tell which part of GCD's
+texture carries the cue.
 """
 
 from __future__ import annotations
@@ -64,6 +69,38 @@ def render(garments: Path, ds: Path, mode: str, args) -> float:
     return time.monotonic() - t0
 
 
+def edited_copies(out: Path, gcd: Path) -> dict[str, Path]:
+    """Garment roots holding copies of the GCD samples with edited textures (see --decompose)."""
+    from PIL import Image
+    from scipy import ndimage
+
+    from gcdts.textures.gcd_style import FILL_ALPHA
+    roots = {}
+    for kind in ("outlines_only", "colours_only"):
+        root = out / f"garments_{kind}"
+        roots[kind] = root
+        for src in sorted(p for p in gcd.iterdir() if p.is_dir() and any(p.glob("*_texture.png"))):
+            dst = root / src.name
+            if dst.exists():
+                continue
+            dst.mkdir(parents=True)
+            for f in src.iterdir():                  # links to the inputs, an edited texture
+                if not f.name.endswith("_texture.png"):
+                    (dst / f.name).symlink_to(f.resolve())
+            tex = next(src.glob("*_texture.png"))
+            a = np.asarray(Image.open(tex).convert("RGBA")).copy()
+            fill = a[..., 3] == FILL_ALPHA
+            line = (a[..., 3] > 200) & (a[..., :3].max(axis=-1) < 40)
+            if kind == "outlines_only":
+                a[fill, :3] = 190
+            else:
+                iy, ix = ndimage.distance_transform_edt(~fill, return_distances=False,
+                                                        return_indices=True)
+                a[line] = a[iy[line], ix[line]]
+            Image.fromarray(a).save(dst / tex.name)
+    return roots
+
+
 def figures(ds: Path, ids) -> dict[str, dict[str, float]]:
     from gcdts.qa.checks import seam_cue_views
     return {i: seam_cue_views(ds / "samples" / i) for i in ids if (ds / "samples" / i).is_dir()}
@@ -84,6 +121,8 @@ def main(argv=None) -> int:
     ap.add_argument("--spp", type=int, default=8)
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--texture-cache", default=None)
+    ap.add_argument("--decompose", action="store_true",
+                    help="also render the GCD samples with outline-only and colour-only textures")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     garments, groups = garment_links(args.out, args.gcd if args.gcd and args.gcd.is_dir() else None,
@@ -119,6 +158,20 @@ def main(argv=None) -> int:
                   f"{fmt(np.median([r[4] for r in sel]))} |")
         else:
             print(f"| {sid} | {group} | not rendered in both modes | |")
+    if args.decompose and args.gcd and args.gcd.is_dir():
+        parts = {}
+        for kind, root in edited_copies(args.out, args.gcd).items():
+            render(root, args.out / f"ds_gcd_{kind}", "gcd", args)
+            parts[kind] = figures(args.out / f"ds_gcd_{kind}", [p.name for p in root.iterdir()])
+        print("\nGCD samples, which part of the texture carries the cue (median over views):\n")
+        print("| garment | tileable | gcd: outlines only (one grey fill) | gcd: colours only "
+              "(no outlines) | gcd: GCD's texture |")
+        print("|---|---|---|---|---|")
+        for sid in sorted(parts["outlines_only"]):
+            cols = [fig["tileable"].get(sid, {}), parts["outlines_only"].get(sid, {}),
+                    parts["colours_only"].get(sid, {}), fig["gcd"].get(sid, {})]
+            print(f"| {sid} | " + " | ".join(fmt(float(np.median(list(c.values()))) if c else np.nan)
+                                              for c in cols) + " |")
     return 0
 
 
