@@ -43,6 +43,7 @@ bench: $(STAMP)
 	$(PY) tools/bench_render.py --resolution 518 --views 4 --memory 50 --memory-resolution 128
 	$(PY) tools/bench_drape.py fidelity --solver newton
 	$(PY) tools/bench_train.py --data $(BENCH_OUT)/qa_real/studio
+	$(PY) tools/bench_seam_cue.py --out $(BENCH_OUT)/seam_cue --n-builtin 20 --decompose
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) $(BENCH_OUT) .pytest_cache

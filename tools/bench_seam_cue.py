@@ -115,7 +115,8 @@ def main(argv=None) -> int:
     ap.add_argument("--out", required=True, type=Path, help="work folder (two datasets)")
     ap.add_argument("--gcd", type=Path, default=REPO.parent / "shared" / "data" / "gcd" / "samples")
     ap.add_argument("--builtin", type=Path, default=None,
-                    help="a folder of draped built-in garments (gcdts synth output samples/)")
+                    help="a folder of draped built-in garments (gcdts synth output samples/); "
+                         "default: drape them with `gcdts synth --seed 7` into OUT/synth")
     ap.add_argument("--n-builtin", type=int, default=20)
     ap.add_argument("--resolution", type=int, default=256)
     ap.add_argument("--spp", type=int, default=8)
@@ -125,6 +126,18 @@ def main(argv=None) -> int:
                     help="also render the GCD samples with outline-only and colour-only textures")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
+    if args.builtin is None and args.n_builtin > 0:
+        # drapes that miss a quality gate are skipped; draw more until n_builtin pass (bounded)
+        synth = args.out / "synth"
+        for n in (args.n_builtin, 2 * args.n_builtin):
+            subprocess.run([sys.executable, "-m", "gcdts", "synth", "--n", str(n), "--seed", "7",
+                            "--out", str(synth), "--workers", "1", "--skip-failed"],
+                           check=False, cwd=REPO)
+            done = [p for p in (synth / "samples").glob("*") if p.is_dir()] \
+                if (synth / "samples").is_dir() else []
+            if len(done) >= args.n_builtin:
+                break
+        args.builtin = synth / "samples"
     garments, groups = garment_links(args.out, args.gcd if args.gcd and args.gcd.is_dir() else None,
                                      args.builtin, args.n_builtin)
     secs = {m: render(garments, args.out / f"ds_{m}", m, args) for m in MODES}
