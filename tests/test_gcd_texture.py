@@ -224,6 +224,12 @@ def test_switching_the_mode_re_renders(gcd_sample_dirs, tmp_path):
     assert plan.done == [sid] and not plan.todo
     plan = plan_run(ds, [garments], only=[sid], garment_texture="gcd")
     assert [s for s, _ in plan.todo] == [sid] and plan.restyle == [sid] and not plan.done
+    # a failed re-render is skipped like any failure, retried with retry_failed
+    Manifest(root / "manifest.jsonl").append({"id": sid, "stage": "render", "status": "failed",
+                                              "error": {"type": "X", "message": "boom"}})
+    plan = plan_run(ds, [garments], only=[sid], garment_texture="gcd")
+    assert plan.failed_before == [sid] and not plan.todo
+    assert plan_run(ds, [garments], only=[sid], garment_texture="gcd", retry_failed=True).restyle == [sid]
     # a line from before the option: tileable
     Manifest(root / "manifest.jsonl").append({"id": sid, "stage": "render", "status": "done"})
     assert plan_run(ds, [garments], only=[sid], garment_texture="gcd").restyle == [sid]

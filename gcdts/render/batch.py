@@ -138,6 +138,9 @@ def plan_run(ds: Dataset, garment_roots, only=(), retry_failed=False, limit=None
         if sdir.exists():
             if is_rendered(sdir):
                 if rendered_mode(sdir, latest.get(sid)) != garment_texture:
+                    if latest.get(sid, {}).get("status") == "failed" and not retry_failed:
+                        plan.failed_before.append(sid)     # its re-render failed: as any failure
+                        continue
                     plan.restyle.append(sid)
                     plan.todo.append((sid, by_id[sid]))
                     continue

@@ -17,13 +17,12 @@ from pathlib import Path
 import numpy as np
 
 from gcdts.dataset.store import VIEWS, atomic_write_json, open_dataset, sha256_file
+from gcdts.errors import GcdtsError
 from gcdts.io.images import read_rgb, write_png
 from gcdts.render.config import RenderConfig
 from gcdts.render.outputs import write_cameras, write_geometry, write_usd
-from gcdts.render.scene import build_geometry, describe_scene
+from gcdts.render.scene import GARMENT_TEXTURE_FILE, build_geometry, describe_scene
 from gcdts.render.subject import load_subject
-from gcdts.errors import GcdtsError
-from gcdts.render.scene import GARMENT_TEXTURE_FILE
 from gcdts.textures import gcd_style
 from gcdts.textures.library import check_image
 from gcdts.textures.skin import SkinParams, skin_albedo_map, skin_vertex_colours
