@@ -153,9 +153,14 @@ class Aggregator:
         if self.side_by_side is None and views and pviews:
             self.side_by_side = sid
         for v in sorted(set(views) & set(pviews)):
-            self.n_seam_pairs += 1
-            if len(self.seam_pairs) < 20000:
-                self.seam_pairs.append((sid, v, float(views[v]), float(pviews[v]), mode, pmode))
+            self.n_seam_pairs += 1            # a uniform reservoir of RESERVOIR view pairs
+            item = (sid, v, float(views[v]), float(pviews[v]), mode, pmode)
+            if len(self.seam_pairs) < RESERVOIR:
+                self.seam_pairs.append(item)
+            else:
+                j = int(self._rng.integers(0, self.n_seam_pairs))
+                if j < RESERVOIR:
+                    self.seam_pairs[j] = item
 
     def add(self, r: dict):
         self.n_checked += 1

@@ -198,6 +198,7 @@ def seam_cue_summary(agg: Aggregator, pds) -> dict:
            "samples_by_mode": dict(sorted(agg.modes.items()))}
     if pds is not None:
         pairs = [p for p in agg.seam_pairs if {p[4], p[5]} == {"gcd", "tileable"}]
+        # views_in_both_modes counts the (reservoir of) pairs the medians are taken over
         out["paired"] = {"dataset": str(pds.root.resolve()), "views_compared": agg.n_seam_pairs,
                          "views_in_both_modes": len(pairs), "side_by_side": agg.side_by_side}
         if pairs:
