@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import copy
 import json
+import shutil
 import tempfile
 import time
 from pathlib import Path
@@ -16,11 +17,13 @@ from pathlib import Path
 import numpy as np
 
 from gcdts.dataset.store import VIEWS, atomic_write_json, open_dataset, sha256_file
+from gcdts.errors import GcdtsError
 from gcdts.io.images import read_rgb, write_png
 from gcdts.render.config import RenderConfig
 from gcdts.render.outputs import write_cameras, write_geometry, write_usd
-from gcdts.render.scene import build_geometry, describe_scene
+from gcdts.render.scene import GARMENT_TEXTURE_FILE, build_geometry, describe_scene
 from gcdts.render.subject import load_subject
+from gcdts.textures import gcd_style
 from gcdts.textures.library import check_image
 from gcdts.textures.skin import SkinParams, skin_albedo_map, skin_vertex_colours
 
@@ -51,10 +54,41 @@ def _skin_params(d: dict) -> SkinParams:
     return SkinParams(**d)
 
 
+def _garment_texture(subject, scene: dict, runtime: dict, scratch: Path) -> Path | None:
+    """``gcd`` mode: check the sample's own texture against the mesh's UV layout (decoded in
+    full, aspect = the UV divisors'), or draw one in GCD's style into ``scratch``; record its
+    size and sha256 in ``scene`` and point the runtime material at the file. Returns the
+    generated file (moved into the sample later), else None."""
+    tex = scene["garment"]["texture"]
+    if tex["mode"] == "tileable":
+        return None
+    try:
+        if tex["source"] == "gcd":
+            size = check_image(tex["file"], "garment texture")
+            gcd_style.check_layout(size, subject.uv_scale, file=tex["file"])
+            tex.update({"size": list(size), "sha256": sha256_file(Path(tex["file"]))})
+            return None
+        img, info = gcd_style.make_texture(subject.texture_uv, subject.garment_faces,
+                                           subject.vertex_panel, len(subject.panel_names),
+                                           subject.uv_scale, tex["panel_colours"])
+    except GcdtsError as exc:
+        exc.file = exc.file or str(subject.folder)
+        exc.sample = exc.sample or subject.sample_id
+        raise
+    path = scratch / GARMENT_TEXTURE_FILE
+    write_png(path, img)
+    tex.update({k: info[k] for k in ("size", "px_per_cm", "outline_px", "outline_cm")})
+    runtime["materials"]["fabric"]["albedo"] = str(path)
+    runtime["garment"]["texture"] = copy.deepcopy(tex)
+    return path
+
+
 def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: RenderConfig,
-                  threads: int = 1) -> dict:
+                  threads: int = 1, replace: bool = False) -> dict:
     """Render ``garment_dir`` into ``dataset_root/samples/<id>``; returns the manifest fields
-    (``seconds``, ``files``, ``image_stats``, ``timings`` per view, ``source``, ``body``)."""
+    (``seconds``, ``files``, ``image_stats``, ``timings`` per view, ``source``, ``body``,
+    ``garment_texture``). ``replace``: swap out an existing ``samples/<id>`` (a sample rendered
+    in another garment texture mode; its annotation files go with it)."""
     t0 = time.perf_counter()
     seconds = {}
     subject = load_subject(garment_dir, config.body_dirs)
@@ -67,9 +101,12 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
         t = time.perf_counter()
         fabric = scene["materials"]["fabric"]
         for key in ("albedo", "normal", "roughness"):
+            if key == "albedo" and fabric.get("albedo_uv"):
+                continue              # the garment texture: checked by _garment_texture
             if fabric.get(key):
                 check_image(fabric[key], f"fabric {key} map ({fabric['set']['id']})")
         runtime = copy.deepcopy(scene)
+        generated_texture = _garment_texture(subject, scene, runtime, Path(scratch))
         skin = scene["materials"]["skin"]
         colours = None
         if skin["kind"] == "user_map":
@@ -87,7 +124,7 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
         geometry = build_geometry(subject, scene, colours)
         seconds["textures"] = time.perf_counter() - t
 
-        with ds.staging(subject.sample_id) as tmp:
+        with ds.staging(subject.sample_id, replace=replace) as tmp:
             tmp = Path(tmp)
             t = time.perf_counter()
             from gcdts.render.blender.engine import render_views
@@ -99,6 +136,8 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
             view_timings = {"build": timings["build"], "rgb_per_view": timings["rgb"],
                             "cycles_per_view": timings.get("cycles", {}),
                             "data_per_view": timings["data"], "threads": int(threads)}
+            if generated_texture is not None:
+                shutil.copyfile(generated_texture, tmp / GARMENT_TEXTURE_FILE)
             write_cameras(tmp / "cameras.json", scene)
             write_geometry(tmp, subject)
             if config.usd:
@@ -110,6 +149,7 @@ def render_sample(garment_dir: str | Path, dataset_root: str | Path, config: Ren
             seconds["total"] = time.perf_counter() - t0
     return {"source": str(Path(garment_dir)), "seconds": {k: round(v, 3) for k, v in seconds.items()},
             "files": files, "image_stats": stats, "timings": view_timings,
+            "garment_texture": scene["render"]["garment_texture"],
             "body": {"source": scene["body"]["source"], "licence": scene["body"]["licence"],
                      "appearance": scene["body"]["appearance"]["kind"]},
             "warnings": scene["garment"]["warnings"]}
@@ -119,7 +159,7 @@ def worker_task(payload: dict) -> dict:
     """Executor entry point: ``{"garment_dir", "dataset", "config", "threads"}``."""
     config = RenderConfig.from_dict(payload["config"])
     return render_sample(payload["garment_dir"], payload["dataset"], config,
-                         int(payload.get("threads", 1)))
+                         int(payload.get("threads", 1)), bool(payload.get("replace", False)))
 
 
 def recover_record(sample_dir: Path) -> dict:
@@ -130,4 +170,5 @@ def recover_record(sample_dir: Path) -> dict:
             "image_stats": image_stats(sample_dir / "views"),
             "body": {"source": scene["body"]["source"], "licence": scene["body"]["licence"],
                      "appearance": scene["body"]["appearance"]["kind"]},
+            "garment_texture": (scene.get("render") or {}).get("garment_texture", "tileable"),
             "recovered": True}
