@@ -13,8 +13,9 @@ as crossing each other):
 
 An edge crosses a triangle when the segment meets the triangle's interior (Möller–Trumbore
 with the segment parameter in [0, 1]); touching and coplanar contacts do not count. Broad phase:
-a k-d tree over triangle centroids, queried at each edge midpoint with the edge's half length
-plus the largest triangle radius, so no crossing pair is missed. Pure numpy/scipy, lengths in
+k-d trees over edge midpoints and triangle centroids paired within the largest edge half
+length plus the largest triangle radius, then each pair's own bounding balls, so no crossing
+pair is missed. Pure numpy/scipy, lengths in
 any unit (the tests use cm).
 """
 
@@ -58,17 +59,19 @@ def _candidates(vertices, edges, tri_v, tri_f):
     rad = np.linalg.norm(tri_v[tri_f] - cen[:, None], axis=2).max(axis=1)
     mid = 0.5 * (vertices[edges[:, 0]] + vertices[edges[:, 1]])
     half = 0.5 * np.linalg.norm(vertices[edges[:, 1]] - vertices[edges[:, 0]], axis=1)
-    tree = cKDTree(cen)
-    r = half + (rad.max() if len(rad) else 0.0) + 1e-9
-    ei, ti = [], []
-    for s in range(0, len(edges), 20000):
-        hits = tree.query_ball_point(mid[s:s + 20000], r[s:s + 20000])
-        n = np.fromiter((len(h) for h in hits), np.int64, len(hits))
-        if n.sum():
-            ei.append(np.repeat(np.arange(s, s + len(hits)), n))
-            ti.append(np.fromiter((j for h in hits for j in h), np.int64, int(n.sum())))
-    if not ei:
+    if not len(rad) or not len(half):
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    # triangles grouped by size (powers of two of their radius), so a few big ones (a body's
+    # soles, a coarse panel) do not widen every query
+    mid_tree = cKDTree(mid)
+    level = np.floor(np.log2(np.maximum(rad, 1e-12))).astype(np.int64)
+    ei, ti = [], []
+    for lv in np.unique(level):
+        sel = np.flatnonzero(level == lv)
+        r = float(half.max() + rad[sel].max()) + 1e-9
+        pairs = mid_tree.sparse_distance_matrix(cKDTree(cen[sel]), r, output_type="ndarray")
+        ei.append(pairs["i"].astype(np.int64))
+        ti.append(sel[pairs["j"].astype(np.int64)])
     ei, ti = np.concatenate(ei), np.concatenate(ti)
     # exact ball test per pair (the query radius used the largest triangle)
     keep = np.linalg.norm(mid[ei] - cen[ti], axis=1) <= half[ei] + rad[ti] + 1e-9
