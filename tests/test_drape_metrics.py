@@ -125,6 +125,7 @@ def test_gcd_own_sims_against_the_gates(gcd_sample_dirs, garmentcode_assets):
         assert q.seam_gap_cm == 0.0            # GCD welds its seams
         assert q.inside_fraction < 0.001       # GCD rejects sims that cut into the body
         assert 0.3 < q.median_body_cm < 4.0
+        assert 0 <= q.body_crossings <= 35 and 0 <= q.self_crossings <= 300   # GCD's limits
         passed[d.name] = q.ok
         resting[d.name] = q.median_body_cm
     assert passed == {"rand_0AAY3NQH8J": False, "rand_0YN1FIW5GU": True, "rand_2CU0AIB2VI": False,

@@ -13,6 +13,8 @@ from dataclasses import asdict, dataclass, field
 import numpy as np
 from scipy.spatial import cKDTree
 
+from gcdts.drape.intersect import body_crossings, self_crossings, unique_edges, weld
+
 # Gates (issue 4). GCD's own sims of the 5 reference samples are measured against the same gates
 # in docs/draping.md.
 MAX_SEAM_GAP_CM = 0.5
@@ -40,6 +42,10 @@ class DrapeQuality:
     min_y_cm: float                 # lowest garment point (the floor is y = body min)
     body_min_y_cm: float
     finite: bool
+    # GCD's intersection counts of the welded garment (gcdts.drape.intersect): cloth edges
+    # crossing the body, cloth (edge, triangle) pairs crossing; recorded, not yet gates
+    body_crossings: int = -1
+    self_crossings: int = -1
     failures: list[str] = field(default_factory=list)        # one message per missed gate
     failure_kinds: list[str] = field(default_factory=list)   # its kind (FAILURE_KINDS), same order
 
@@ -58,12 +64,6 @@ class DrapeQuality:
         d = asdict(self)
         d["ok"] = self.ok
         return {k: (round(v, 5) if isinstance(v, float) else v) for k, v in d.items()}
-
-
-def unique_edges(faces: np.ndarray) -> np.ndarray:
-    """[E, 2] undirected edges of a triangle list."""
-    e = np.concatenate([faces[:, [0, 1]], faces[:, [1, 2]], faces[:, [2, 0]]])
-    return np.unique(np.sort(e, axis=1), axis=0)
 
 
 def _closest_on_triangles(p, a, b, c):
@@ -176,9 +176,11 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
     ratio = cur / np.maximum(rest, 1e-9)
     ok = float(np.mean(np.abs(ratio - 1.0) <= STRETCH_TOL))
     ad = np.abs(sd)
+    wv, wf = weld(vertices, faces, orig_id)
     q = DrapeQuality(gap, inside, ok, float(np.percentile(ratio, 5)), float(np.percentile(ratio, 95)),
                      float(np.median(ad)), float(np.percentile(ad, 99)), float(welded[:, 1].min()),
-                     float(body_min_y), True)
+                     float(body_min_y), True, body_crossings(wv, wf, body.v, body.f),
+                     self_crossings(wv, wf))
     if gap >= MAX_SEAM_GAP_CM:
         q.fail("seam", f"seam gap {gap:.2f} cm >= {MAX_SEAM_GAP_CM} cm")
     if inside >= MAX_INSIDE_FRACTION:
