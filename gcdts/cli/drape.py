@@ -91,7 +91,7 @@ def parse_solver_set(items) -> dict:
     """``NAME=VALUE`` strings → NewtonConfig overrides (values typed like the field)."""
     from dataclasses import fields
 
-    from gcdts.drape.newton_solver import NewtonConfig
+    from gcdts.drape.newton_solver import SETTLE_RULES, NewtonConfig
     types = {f.name: f.type for f in fields(NewtonConfig)}
     out = {}
     for item in items:
@@ -106,6 +106,9 @@ def parse_solver_set(items) -> dict:
                     raise ValueError(value)
                 out[name] = value.lower() in ("1", "true", "yes")
             elif kind in (str, "str"):
+                if name == "settle_rule" and value not in SETTLE_RULES:
+                    raise click.BadParameter(f"{item!r}: settle_rule is one of "
+                                             f"{', '.join(SETTLE_RULES)}", param_hint="--solver-set")
                 out[name] = value
             else:
                 out[name] = int(value) if kind in (int, "int") else float(value)

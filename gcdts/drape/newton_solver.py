@@ -65,6 +65,18 @@ def _warp():
     return _WP
 
 
+SETTLE_RULES = ("p95", "gcd")
+
+
+def non_static_share(displacement_m: np.ndarray, threshold_cm: float = 0.03) -> float:
+    """GarmentCodeData's static test for one frame: the share of vertices whose L1 displacement
+    since the previous frame (|dx| + |dy| + |dz|, in cm; ``displacement_m`` [N, 3] in metres)
+    exceeds ``threshold_cm``. GCD calls the garment static when this is below
+    ``non_static_percent`` / 100 (its dataset config: 0.03 cm and 1.5 at 60 fps)."""
+    d = np.abs(np.asarray(displacement_m, np.float64)).sum(axis=1) * 100.0
+    return float(np.mean(d > threshold_cm)) if len(d) else 0.0
+
+
 @dataclass
 class NewtonConfig:
     """Simulation settings (SI units). Defaults were chosen by the sweeps in docs/draping.md."""
@@ -96,6 +108,12 @@ class NewtonConfig:
     relax_stiffness: float = 10.0     # × stretch_ke during the relaxation
     relax_iterations: int = 8
     settle_speed: float = 0.1         # m/s: settled when the 95th-percentile speed is below this
+    # "p95": the test above; "gcd": GarmentCodeData's static-equilibrium rule (non_static_share:
+    # fewer than static_percent % of the vertices move more than static_threshold_cm per frame,
+    # L1). Not the default until measured on the 100 designs (issue 16).
+    settle_rule: str = "p95"
+    static_threshold_cm: float = 0.03
+    static_percent: float = 1.5
     sew_frames: int = 30              # frames over which the rest shape morphs from the box mesh
                                       # to the panels (staged sewing, gcdts.drape.sewing); 0: off
     sew_gravity: float = 0.0          # gravity scale while sewing
@@ -315,7 +333,9 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                                        cfg.thickness, friction, 0.1])
         if cfg.floor:
             wp.launch(_floor_kernel, n, [state.particle_q, state.particle_qd, floor_y, 0.5])
-    settled = False
+    if cfg.settle_rule not in SETTLE_RULES:
+        raise ValueError(f"unknown settle_rule {cfg.settle_rule!r} (known: {', '.join(SETTLE_RULES)})")
+    settled = still = False
     speed = float("inf")
     frame = 0
     prev = state0.particle_q.numpy().copy()
@@ -367,17 +387,22 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         # Speed from the frame-to-frame displacement: the solver's velocities include the
         # contact pushes the projection undoes, which never die out on a garment resting on a body.
         cur = state0.particle_q.numpy().copy()
-        sp = np.linalg.norm(cur - prev, axis=1) * cfg.fps
+        disp = cur - prev
+        sp = np.linalg.norm(disp, axis=1) * cfg.fps
         prev = cur
         if history is not None:
             history.append((float(np.median(sp)), float(np.percentile(sp, 95)),
                             float(np.percentile(sp, 99)), float(sp.max()), int(np.argmax(sp))))
         speed = float(np.percentile(sp, SETTLE_PERCENTILE))
-        if frame >= cfg.min_frames and speed < cfg.settle_speed and relax_from is None:
+        if cfg.settle_rule == "gcd":
+            still = non_static_share(disp, cfg.static_threshold_cm) < cfg.static_percent / 100.0
+        else:
+            still = speed < cfg.settle_speed
+        if frame >= cfg.min_frames and still and relax_from is None:
             settled = True
             break
     if relax_from is not None:
         # a relaxation runs to max_frames: settled is judged on its last frame
-        settled = speed < cfg.settle_speed
+        settled = still
     return SimResult(state0.particle_q.numpy().astype(np.float64), frame,
                      time.perf_counter() - t_start, settled, speed, history)
