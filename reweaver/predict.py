@@ -109,10 +109,15 @@ def export_dropping_bad_panels(garment: Garment, center, scale: float, name: str
         except ReweaverError as exc:
             m = re.search(r"panel_(\d+)", str(exc))
             k = int(m.group(1)) if m else None
-            if k is None or k not in keep or len(keep) == 1:
+            if k is None or k not in keep:
                 raise
             keep.remove(k)
             dropped.append({"panel": k, "reason": str(exc)})
+            if not keep:
+                # every panel refused: say why for each, not only for the last one
+                raise ReweaverError(f"{name}: no panel can be exported: " + "; ".join(
+                    f"panel {d['panel']}: {d['reason']}" for d in sorted(dropped, key=lambda d: d["panel"]))
+                ) from exc
 
 
 def _frame(outputs, meta, center, scale):

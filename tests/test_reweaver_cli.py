@@ -155,3 +155,12 @@ def test_export_of_a_prediction_drops_only_the_panels_a_pattern_cannot_hold(tiny
     assert "does not close" in next(d for d in dropped if d["panel"] == 1)["reason"]
     assert "crosses itself" in next(d for d in dropped if d["panel"] == 3)["reason"]
     assert sorted(spec["pattern"]["panels"]) == sorted(f"panel_{k}" for k in (0, 4, 5))
+    # every panel refused: the error names each one's reason, not only the last one's
+    from reweaver.errors import ReweaverError
+    g.panels = [g.panels[1], g.panels[3]]
+    g.patch_points, g.adjacency = g.patch_points[[1, 3]], g.adjacency[[1, 3]]
+    with pytest.raises(ReweaverError) as err:
+        export_dropping_bad_panels(g, a["norm_center"], float(a["norm_scale"][0]), "x", {})
+    msg = str(err.value)
+    assert "no panel can be exported" in msg and "panel 0:" in msg and "panel 1:" in msg
+    assert "does not close" in msg and "crosses itself" in msg
