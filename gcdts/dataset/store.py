@@ -247,6 +247,24 @@ def _locked(path: Path):
         os.close(fd)
 
 
+DEFAULT_GARMENT_TEXTURE = "tileable"     # what scenes from before the option were rendered with
+
+
+def scene_garment_texture(scene: dict) -> str:
+    """The garment texture mode a ``scene.json`` records (``render.garment_texture``; tileable
+    for scenes written before the option)."""
+    mode = (scene.get("render") or {}).get("garment_texture") if isinstance(scene, dict) else None
+    return str(mode or DEFAULT_GARMENT_TEXTURE)
+
+
+def sample_garment_texture(sample_dir: str | os.PathLike) -> str:
+    """:func:`scene_garment_texture` of ``sample_dir/scene.json`` (tileable when unreadable)."""
+    try:
+        return scene_garment_texture(json.loads((Path(sample_dir) / "scene.json").read_text()))
+    except (OSError, json.JSONDecodeError):
+        return DEFAULT_GARMENT_TEXTURE
+
+
 def check_sample_id(sample_id: str) -> None:
     """Ids become folder names: no separators, no dot-dot, no hidden names."""
     if (not sample_id or "/" in sample_id or "\\" in sample_id or sample_id.startswith(".")

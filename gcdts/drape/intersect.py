@@ -86,15 +86,14 @@ def _hits(vertices, edges, tri_v, tri_f, exclude_shared: bool):
         for k in range(2):
             shared |= (f == edges[ei, k][:, None]).any(axis=1)
         ei, ti = ei[~shared], ti[~shared]
-    out = np.zeros(0, bool)
     parts = []
     for s in range(0, len(ei), 200000):
         e, t = ei[s:s + 200000], ti[s:s + 200000]
         f = tri_f[t]
         parts.append(segment_triangle_hits(vertices[edges[e, 0]], vertices[edges[e, 1]],
                                            tri_v[f[:, 0]], tri_v[f[:, 1]], tri_v[f[:, 2]]))
-    out = np.concatenate(parts) if parts else out
-    return ei[out], ti[out]
+    hit = np.concatenate(parts) if parts else np.zeros(0, bool)
+    return ei[hit], ti[hit]
 
 
 def body_crossings(vertices: np.ndarray, faces: np.ndarray, body_vertices: np.ndarray,

@@ -165,9 +165,7 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
         np.add.at(mean, ids, pos)
         mean /= np.maximum(np.bincount(ids, minlength=n_stitch), 1)[:, None]
         gap = float(2.0 * np.max(np.linalg.norm(pos - mean[ids], axis=1)))
-    first = np.zeros(int(orig_id.max()) + 1, np.int64)
-    first[orig_id[::-1]] = np.arange(len(orig_id))[::-1]
-    welded = vertices[first]
+    welded, welded_faces = weld(vertices, faces, orig_id)
     sd = body(welded)
     inside = float(np.mean(sd < -INSIDE_TOL_CM))
     e = unique_edges(faces)
@@ -176,11 +174,10 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
     ratio = cur / np.maximum(rest, 1e-9)
     ok = float(np.mean(np.abs(ratio - 1.0) <= STRETCH_TOL))
     ad = np.abs(sd)
-    wv, wf = weld(vertices, faces, orig_id)
     q = DrapeQuality(gap, inside, ok, float(np.percentile(ratio, 5)), float(np.percentile(ratio, 95)),
                      float(np.median(ad)), float(np.percentile(ad, 99)), float(welded[:, 1].min()),
-                     float(body_min_y), True, body_crossings(wv, wf, body.v, body.f),
-                     self_crossings(wv, wf))
+                     float(body_min_y), True, body_crossings(welded, welded_faces, body.v, body.f),
+                     self_crossings(welded, welded_faces))
     if gap >= MAX_SEAM_GAP_CM:
         q.fail("seam", f"seam gap {gap:.2f} cm >= {MAX_SEAM_GAP_CM} cm")
     if inside >= MAX_INSIDE_FRACTION:

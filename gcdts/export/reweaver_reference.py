@@ -24,7 +24,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gcdts.dataset.store import VIEWS
+from gcdts.dataset.store import DEFAULT_GARMENT_TEXTURE, VIEWS, scene_garment_texture
 from gcdts.errors import GcdtsError
 
 LAYOUT = "reweaver-reference"
@@ -39,7 +39,7 @@ VIEW_FOLDERS = {
     "tileable": "render_output",                  # our tileable fabric textures
     "gcd": "render_output_ori_texture",           # GCD's own garment textures
 }
-DEFAULT_TEXTURE_MODE = "tileable"
+DEFAULT_TEXTURE_MODE = DEFAULT_GARMENT_TEXTURE
 RGB_SUBFOLDER = "rgb"
 MARKER = ".gcdts_export.json"
 
@@ -68,8 +68,7 @@ def view_file_names(views=VIEWS) -> list[str]:
 
 def texture_mode(scene: dict) -> str:
     """The garment texture mode a sample's ``scene.json`` records (default: tileable)."""
-    mode = (scene.get("render") or {}).get("garment_texture") if isinstance(scene, dict) else None
-    mode = mode or DEFAULT_TEXTURE_MODE
+    mode = scene_garment_texture(scene)
     if mode not in VIEW_FOLDERS:
         raise ExportError(f"unknown garment texture mode {mode!r} in scene.json (known: "
                           f"{', '.join(sorted(VIEW_FOLDERS))})")

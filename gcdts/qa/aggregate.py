@@ -125,13 +125,13 @@ class Aggregator:
         self.modes: Counter = Counter()
         self.side_by_side: str | None = None          # first sample seen in both datasets
 
-    def _keep_sample(self, items: list, cap: int, x) -> None:
+    def _keep_sample(self, items: list, cap: int, x, seen: int | None = None) -> None:
         """Reservoir sampling: ``items`` stays a uniform sample of at most ``cap`` of the
-        ``n_checked`` values seen so far."""
+        ``seen`` (default ``n_checked``) values seen so far, ``x`` the last of them."""
         if len(items) < cap:
             items.append(x)
         else:
-            j = int(self._rng.integers(0, self.n_checked))
+            j = int(self._rng.integers(0, self.n_checked if seen is None else seen))
             if j < cap:
                 items[j] = x
 
@@ -154,13 +154,9 @@ class Aggregator:
             self.side_by_side = sid
         for v in sorted(set(views) & set(pviews)):
             self.n_seam_pairs += 1            # a uniform reservoir of RESERVOIR view pairs
-            item = (sid, v, float(views[v]), float(pviews[v]), mode, pmode)
-            if len(self.seam_pairs) < RESERVOIR:
-                self.seam_pairs.append(item)
-            else:
-                j = int(self._rng.integers(0, self.n_seam_pairs))
-                if j < RESERVOIR:
-                    self.seam_pairs[j] = item
+            self._keep_sample(self.seam_pairs, RESERVOIR,
+                              (sid, v, float(views[v]), float(pviews[v]), mode, pmode),
+                              self.n_seam_pairs)
 
     def add(self, r: dict):
         self.n_checked += 1

@@ -22,6 +22,7 @@ import numpy as np
 
 from gcdts.annotate import invariants as inv
 from gcdts.dataset import VIEWS
+from gcdts.dataset.store import sample_garment_texture
 from gcdts.errors import GcdtsError
 from gcdts.geometry.camera import PinholeCamera, pixel_index
 from gcdts.io.images import read_depth, read_index, read_rgb
@@ -359,15 +360,6 @@ def seam_cue_ratio(rgb: np.ndarray, lab: np.ndarray) -> float | None:
     return None
 
 
-def garment_texture_of(folder: Path) -> str:
-    """The garment texture mode ``scene.json`` records ("tileable" when it says none)."""
-    try:
-        scene = json.loads((Path(folder) / "scene.json").read_text())
-        return str((scene.get("render") or {}).get("garment_texture") or "tileable")
-    except (OSError, json.JSONDecodeError, AttributeError):
-        return "tileable"
-
-
 def seam_cue_views(folder: str | Path) -> dict[str, float]:
     """{view: seam-cue ratio} of a rendered sample's RGB views and index maps (the figure
     :func:`check_sample` computes, alone: for a paired dataset of the same samples)."""
@@ -562,7 +554,7 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds) -> set[str]:
         out["values"]["seam_leak"] = leak
         if m["seam_leak"] > th.seam_leak_ratio:
             why = (" (expected: rendered with GCD's garment texture, one flat colour per panel)"
-                   if garment_texture_of(folder) == "gcd" else
+                   if out["garment_texture"] == "gcd" else
                    ": the texture may show where the seams are")
             _flag(out, "seam_leak", "warning", f"colour jumps across seams are {m['seam_leak']:.1f}× those "
                   f"inside panels{why}")
@@ -648,7 +640,7 @@ def check_sample(folder: str | Path, th: Thresholds | None = None,
     th = Thresholds() if th is None else th
     out = {"id": folder.name, "flags": [], "metrics": {}, "topology": {}, "coverage": {},
            "views": {}, "values": {}, "has_views": (folder / "cameras.json").is_file(),
-           "garment_texture": garment_texture_of(folder)}
+           "garment_texture": sample_garment_texture(folder)}
     out["disk_bytes"] = sum(p.stat().st_size for p in folder.rglob("*") if p.is_file())
     a = meta = None
     if (folder / "annotation.npz").is_file():

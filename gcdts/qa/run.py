@@ -17,7 +17,8 @@ from gcdts import __version__
 from gcdts.dataset import open_dataset
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
-from gcdts.qa.checks import check_sample, garment_texture_of, seam_cue_views
+from gcdts.dataset.store import sample_garment_texture as garment_texture_of
+from gcdts.qa.checks import check_sample, seam_cue_views
 from gcdts.qa.report import STAT_HEADER, Raw, esc, fmt, img, render_html, stat_rows, table
 from gcdts.qa.thresholds import Thresholds
 

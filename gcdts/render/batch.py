@@ -10,7 +10,6 @@ removed; one run at a time per dataset (a lock file).
 from __future__ import annotations
 
 import contextlib
-import json
 import os
 import shutil
 import time
@@ -22,8 +21,9 @@ import numpy as np
 
 from gcdts.dataset.executor import WorkerPool, WorkItem
 from gcdts.dataset.locks import exclusive_lock, process_alive
-from gcdts.dataset.store import (VIEWS, Dataset, DatasetError, atomic_write_json, open_dataset,
-                                 shard_of, staging_host)
+from gcdts.dataset.store import (DEFAULT_GARMENT_TEXTURE, VIEWS, Dataset, DatasetError,
+                                 atomic_write_json, open_dataset, sample_garment_texture, shard_of,
+                                 staging_host)
 from gcdts.render.config import RenderConfig
 from gcdts.render.job import STAGE, recover_record
 from gcdts.render.subject import find_garment_folders
@@ -32,7 +32,7 @@ from gcdts.render.template import TemplateError, load_template
 # Settings that never change a pixel: a rerun may differ in these.
 RUNTIME_KEYS = ("texture_cache",)
 # Settings added after datasets were rendered without them: the value those datasets had.
-ADDED_DEFAULTS = {"garment_texture": "tileable"}
+ADDED_DEFAULTS = {"garment_texture": DEFAULT_GARMENT_TEXTURE}
 
 
 def is_rendered(sample_dir: Path) -> bool:
@@ -109,12 +109,8 @@ def rendered_mode(sample_dir: Path, record: dict | None) -> str:
     """The garment texture mode a rendered sample has: from its last ``done`` render line, else
     from its ``scene.json`` (a sample recovered without a line), "tileable" when neither says."""
     if record and record.get("status") == "done":
-        return record.get("garment_texture", "tileable")
-    try:
-        scene = json.loads((sample_dir / "scene.json").read_text())
-        return (scene.get("render") or {}).get("garment_texture", "tileable")
-    except (OSError, json.JSONDecodeError, AttributeError):
-        return "tileable"
+        return record.get("garment_texture", DEFAULT_GARMENT_TEXTURE)
+    return sample_garment_texture(sample_dir)
 
 
 def plan_run(ds: Dataset, garment_roots, only=(), retry_failed=False, limit=None,

@@ -16,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from gcdts.dataset.store import VIEWS, atomic_write_json, open_dataset, sha256_file
+from gcdts.dataset.store import (VIEWS, atomic_write_json, open_dataset, scene_garment_texture,
+                                 sha256_file)
 from gcdts.errors import GcdtsError
 from gcdts.io.images import read_rgb, write_png
 from gcdts.render.config import RenderConfig
@@ -170,5 +171,5 @@ def recover_record(sample_dir: Path) -> dict:
             "image_stats": image_stats(sample_dir / "views"),
             "body": {"source": scene["body"]["source"], "licence": scene["body"]["licence"],
                      "appearance": scene["body"]["appearance"]["kind"]},
-            "garment_texture": (scene.get("render") or {}).get("garment_texture", "tileable"),
+            "garment_texture": scene_garment_texture(scene),
             "recovered": True}
