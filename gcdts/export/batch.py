@@ -138,17 +138,26 @@ def check_sample(folder: Path, sid: str, render_rec: dict | None, ann_rec: dict 
         raise rr.ExportError(f"annotation.json views {meta.get('views')} are not {list(VIEWS)}")
     sets = rr.view_sets(folder, scene)
     inputs = {ANN_NPZ: npz_sha, ANN_JSON: sha256_file(folder / ANN_JSON)}
-    rendered = render_rec.get("files") or {}
     for ours, _theirs in sets:
-        for v in VIEWS:
-            rel = f"{ours}/{v}.png"
-            if not (folder / rel).is_file():
-                raise rr.ExportError(f"missing {rel}", file=folder)
-            inputs[rel] = sha256_file(folder / rel)
-            if rel in rendered and rendered[rel] != inputs[rel]:
-                raise rr.ExportError(f"{rel} is not the image the last render line records",
-                                     file=folder / rel)
-    return {"meta": meta, "scene": scene, "sets": sets, "inputs": inputs}
+        inputs.update(_view_hashes(folder, ours, render_rec.get("files") or {}))
+    return {"meta": meta, "scene": scene, "sets": sets, "inputs": inputs,
+            "mesh_sha": shas["mesh"], "cameras_sha": shas["cameras"]}
+
+
+def _view_hashes(folder: Path, views_dir: str, rendered: dict, prefix: str = "") -> dict[str, str]:
+    """{prefix + "views_dir/<view>.png": sha256} of a sample's four views, each present and the
+    image its last render line records."""
+    out = {}
+    for v in VIEWS:
+        rel = f"{views_dir}/{v}.png"
+        p = folder / rel
+        if not p.is_file():
+            raise rr.ExportError(f"missing {rel}", file=folder)
+        sha = sha256_file(p)
+        if rel in rendered and rendered[rel] != sha:
+            raise rr.ExportError(f"{rel} is not the image the last render line records", file=p)
+        out[prefix + rel] = sha
+    return out
 
 
 PAIRED = "paired"          # label of the --paired dataset's views in sets and inputs
@@ -173,24 +182,15 @@ def check_paired(pfolder: Path, prec: dict | None, folder: Path, check: dict) ->
     if mode == pmode:
         raise rr.ExportError(f"both datasets rendered this sample with the {mode!r} garment "
                              "texture: --paired needs the other mode", file=pfolder)
-    for name in ("cameras.json", "garment.ply"):
-        a, b = folder / name, pfolder / name
+    for name, ours in (("cameras.json", check["cameras_sha"]), ("garment.ply", check["mesh_sha"])):
+        b = pfolder / name
         if not b.is_file():
             raise rr.ExportError(f"missing {name}", file=pfolder)
-        if sha256_file(a) != sha256_file(b):
+        if sha256_file(b) != ours:
             raise rr.ExportError(f"{name} differs from the dataset's: not the same garment and "
                                  "cameras (render both datasets from the same garments with the "
                                  "same --seed and camera and body settings)", file=b)
-    rendered = prec.get("files") or {}
-    for v in VIEWS:
-        rel = f"views/{v}.png"
-        p = pfolder / rel
-        if not p.is_file():
-            raise rr.ExportError(f"missing {rel}", file=pfolder)
-        sha = sha256_file(p)
-        if rel in rendered and rendered[rel] != sha:
-            raise rr.ExportError(f"{rel} is not the image the last render line records", file=p)
-        check["inputs"][f"{PAIRED}/{rel}"] = sha
+    check["inputs"].update(_view_hashes(pfolder, "views", prec.get("files") or {}, f"{PAIRED}/"))
     check["sets"].append((PAIRED, rr.VIEW_FOLDERS[pmode]))
     check["paired_folder"] = pfolder
 
