@@ -15,9 +15,9 @@ import numpy as np
 
 from gcdts import __version__
 from gcdts.dataset import open_dataset
+from gcdts.dataset.store import DatasetError, sample_garment_texture
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
-from gcdts.dataset.store import sample_garment_texture as garment_texture_of
 from gcdts.qa.checks import check_sample, seam_cue_views
 from gcdts.qa.report import STAT_HEADER, Raw, esc, fmt, img, render_html, stat_rows, table
 from gcdts.qa.thresholds import Thresholds
@@ -49,7 +49,7 @@ def _check_one(args):
         r = check_sample(folder, th, nominal)
         if pfolder is not None:
             # the same sample in the paired dataset: only its seam-cue figure
-            r["paired"] = {"garment_texture": garment_texture_of(pfolder),
+            r["paired"] = {"garment_texture": sample_garment_texture(pfolder),
                            "seam_leak_views": seam_cue_views(pfolder)}
         return r
     except Exception as exc:           # a sample that crashes the checker is itself a finding
@@ -69,7 +69,6 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     ds = open_dataset(dataset)
     pds = open_dataset(paired) if paired is not None else None
     if pds is not None and pds.root.resolve() == ds.root.resolve():
-        from gcdts.dataset.store import DatasetError
         raise DatasetError("--paired names the dataset itself", file=pds.root)
     pids = set(pds.sample_ids()) if pds is not None else set()
     info = ds.info
@@ -239,8 +238,8 @@ def seam_cue_section(ds, pds, sc: dict, agg: Aggregator) -> str:
     html += "</p>"
     sid = p.get("side_by_side")
     if sid:
-        pic = pictures.side_by_side([(ds.sample_dir(sid), garment_texture_of(ds.sample_dir(sid))),
-                                     (pds.sample_dir(sid), garment_texture_of(pds.sample_dir(sid)))],
+        pic = pictures.side_by_side([(ds.sample_dir(sid), sample_garment_texture(ds.sample_dir(sid))),
+                                     (pds.sample_dir(sid), sample_garment_texture(pds.sample_dir(sid)))],
                                     sid)
         if pic:
             html += f"<div class=sheet>{img(pic, 'image/jpeg', sid)}</div>"
