@@ -8,6 +8,8 @@ from pathlib import Path
 
 import click
 
+from gcdts.render.config import GARMENT_TEXTURES
+
 
 def _rgb(text):
     if text is None:
@@ -59,7 +61,7 @@ def _rgb(text):
 @click.option("--retry-failed", is_flag=True, help="Retry samples that failed before.")
 @click.option("--force-config", is_flag=True,
               help="Allow settings that differ from the ones this dataset was rendered with.")
-@click.option("--garment-texture", type=click.Choice(["tileable", "gcd"]), default="tileable",
+@click.option("--garment-texture", type=click.Choice(GARMENT_TEXTURES), default="tileable",
               show_default=True,
               help="Garment albedo: tileable fabrics (no seam cue), or GCD's own per-panel "
                    "texture <name>_texture.png through the mesh's UVs (flat colour per panel, "
