@@ -53,7 +53,9 @@ def test_small_garment_drapes_within_the_gates(draped_skirt):
     assert q["seam_gap_cm"] < metrics.MAX_SEAM_GAP_CM
     assert q["inside_fraction"] < metrics.MAX_INSIDE_FRACTION
     assert q["stretch_ok_fraction"] >= metrics.MIN_STRETCH_OK
-    assert q["median_body_cm"] < metrics.MAX_MEDIAN_BODY_CM
+    assert q["body_crossings"] <= metrics.MAX_BODY_CROSSINGS
+    assert q["self_crossings"] <= metrics.MAX_SELF_CROSSINGS
+    assert q["median_body_cm"] > 0      # recorded (no gate)
     sid = rec["id"]
     assert rec["body_note"] == "body mean_all"
     assert set(rec["files"]) == {f"{sid}_specification.json", f"{sid}_boxmesh.ply",
@@ -110,6 +112,8 @@ def test_missed_gates_are_failed_samples(tmp_path, mean_all):
     (rec,) = _manifest(tmp_path)
     assert rec["status"] == "failed" and rec["error"]["type"] == "DrapeError"
     assert "did not settle" in rec["error"]["message"]
+    assert "GCD's static rule needs under 1.5%" in rec["error"]["message"]
+    assert "settle" in rec["quality"]["failure_kinds"]
     assert rec["quality"]["ok"] is False and rec["quality"]["failures"]
     assert not (tmp_path / "samples").exists() or not any((tmp_path / "samples").iterdir())
 

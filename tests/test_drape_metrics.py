@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 
+from gcdts.drape import metrics
 from gcdts.drape.metrics import BodySDF, chamfer, measure
 from gcdts.gcd import read_sample
 from gcdts.gcd.body import read_sample_body
@@ -75,9 +76,11 @@ def test_gates_pass_and_fail_for_the_right_reasons():
     st = rest.copy(); st[:, 0] *= 1.2
     stretched = measure(st, faces, uv, orig, 0, sdf, -10.0)
     assert any("rest length" in m for m in stretched.failures) and "stretch" in stretched.failure_kinds
-    # 20 cm away: not resting on the body
+    # 20 cm away: the distance to the body is recorded, not a gate (GCD's own gored dress rests
+    # 3.49 cm from its body)
     far = measure(rest + [0, 20.0, 0], faces, uv, orig, 0, sdf, body_min_y=-10.0)
-    assert any("not resting" in m for m in far.failures) and "resting" in far.failure_kinds
+    assert far.ok, far.failures
+    assert far.median_body_cm > ok.median_body_cm + 19.0
     # fallen through the floor
     fell = measure(rest - [0, 40.0, 0], faces, uv, orig, 0, sdf, body_min_y=-10.0)
     assert any("fell or exploded" in m for m in fell.failures) and "fell" in fell.failure_kinds
@@ -109,26 +112,80 @@ def test_chamfer_of_shifted_clouds():
     assert 0.4 < chamfer(a, a + [0.5, 0, 0]) <= 0.5 + 1e-9
 
 
-def test_gcd_own_sims_against_the_gates(gcd_sample_dirs, garmentcode_assets):
-    """GCD's sims measured with our gates on the bodies GCD draped them on (docs/draping.md
-    records the table; the two dresses' folders hold the _apart mesh of their _straight body,
-    reposed here: gcdts.gcd.read_sample_body). Three of the five pass: rand_2CU0AIB2VI has 90% of
-    edges within ±10% (GCD's solver leaves the pants' hems stretched), and the gored dress
-    rand_0AAY3NQH8J hangs 3.4 cm from its body (its skirt 5.2 cm): GCD's own drape misses our
-    resting gate. On the _apart mesh it was 5-7% inside the legs instead."""
-    passed, resting = {}, {}
+def test_gcd_own_sims_pass_every_gate_on_their_true_bodies(gcd_sample_dirs, garmentcode_assets):
+    """Calibration: GCD's own sims of the 5 samples pass every gate on the bodies GCD draped them
+    on (the two dresses' folders hold the _apart mesh of their _straight body, reposed here:
+    gcdts.gcd.read_sample_body). The two that the earlier gates rejected are the limiting cases:
+    rand_2CU0AIB2VI has 90.0% of its edges within ±10% (the stretch gate is 85%), and the gored
+    dress rand_0AAY3NQH8J rests 3.49 cm from its body (the dropped 3 cm resting gate rejected
+    it) with 10 body and 20 self crossings; rand_2CU0AIB2VI has 166 self crossings (limit 500)."""
+    got = {}
     for d in gcd_sample_dirs:
         s = read_sample(d)
         body, _ = read_sample_body(d, s.measurements, [garmentcode_assets / "bodies"])
         q = measure(s.sim_vertices, s.faces, s.uv2d, s.orig_id, s.n_stitch_vertices,
                     BodySDF(body.vertices, body.faces), float(body.vertices[:, 1].min()))
+        assert q.ok, (d.name, q.failures)
         assert q.seam_gap_cm == 0.0            # GCD welds its seams
         assert q.inside_fraction < 0.001       # GCD rejects sims that cut into the body
-        assert 0.3 < q.median_body_cm < 4.0
-        assert 0 <= q.body_crossings <= 35 and 0 <= q.self_crossings <= 300   # GCD's limits
-        passed[d.name] = q.ok
-        resting[d.name] = q.median_body_cm
-    assert passed == {"rand_0AAY3NQH8J": False, "rand_0YN1FIW5GU": True, "rand_2CU0AIB2VI": False,
-                      "rand_3MX8P0MTR6": True, "rand_ZQFHURJ27G": True}
-    assert resting["rand_0AAY3NQH8J"] > 3.0 > max(v for k, v in resting.items()
-                                                   if k != "rand_0AAY3NQH8J")
+        got[d.name] = q
+    assert len(got) == 5
+    gored, tight = got["rand_0AAY3NQH8J"], got["rand_2CU0AIB2VI"]
+    assert gored.median_body_cm > 3.0 and gored.body_crossings == 10 and gored.self_crossings == 20
+    assert metrics.MIN_STRETCH_OK < tight.stretch_ok_fraction < 0.90
+    assert tight.self_crossings == 166
+    assert max(q.body_crossings for q in got.values()) <= metrics.MAX_BODY_CROSSINGS
+    assert max(q.self_crossings for q in got.values()) <= metrics.MAX_SELF_CROSSINGS
+
+
+def _grid(n, spacing, origin, ax0, ax1):
+    """An n × n vertex grid (``spacing`` cm) spanned by unit axes ``ax0``, ``ax1`` from ``origin``:
+    (positions [n², 3], its 2D rest coordinates [n², 2], faces)."""
+    i, j = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
+    uv = np.stack([i.ravel(), j.ravel()], axis=1) * spacing
+    pos = np.asarray(origin, float) + uv[:, :1] * np.asarray(ax0, float) + uv[:, 1:] * np.asarray(ax1, float)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    return pos, uv, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def test_body_intersection_gate_catches_cloth_cutting_through_the_body():
+    """A sheet through the middle of a 10 cm sphere: ~100 edges cross the body (GCD's filter
+    rejects above 35); the same sheet beside the sphere crosses nothing and passes."""
+    v, f = _icosphere(10.0, 3)
+    sdf = BodySDF(v, f)
+    pos, uv, faces = _grid(31, 1.0, (-15.0, 5.0, -15.0), (1, 0, 0), (0, 0, 1))
+    orig = np.arange(len(uv))
+    cut = measure(pos, faces, uv, orig, 0, sdf, body_min_y=-10.0)
+    assert cut.body_crossings > metrics.MAX_BODY_CROSSINGS
+    assert "body" in cut.failure_kinds
+    assert any("cross the body" in m for m in cut.failures)
+    beside = measure(pos + [0, 20.0, 0], faces, uv, orig, 0, sdf, body_min_y=-10.0)
+    assert beside.body_crossings == 0 and "body" not in beside.failure_kinds
+
+
+def test_self_intersection_gate_catches_cloth_passing_through_itself(monkeypatch):
+    """Two sheets of one garment passing through each other (far from the body): their
+    crossings are counted and, above the limit, fail the drape as "self"; the same two sheets
+    apart pass. The limit is lowered to the count the geometry gives (GCD's 500 needs a whole
+    garment's worth of interpenetration)."""
+    v, f = _icosphere(10.0, 2)
+    sdf = BodySDF(v, f)
+    a, uva, fa = _grid(11, 1.0, (-5.0, 40.0, -5.0), (1, 0, 0), (0, 0, 1))
+    b, uvb, fb = _grid(11, 1.0, (-5.0, 35.0, 0.3), (1, 0, 0), (0, 1, 0))
+
+    def garment(offset):
+        pos = np.concatenate([a, b + offset])
+        uv = np.concatenate([uva, uvb + [0.0, 20.0]])
+        faces = np.concatenate([fa, fb + len(a)])
+        return pos, uv, faces, np.arange(len(pos))
+
+    pos, uv, faces, orig = garment([0.0, 0.0, 0.0])
+    crossed = measure(pos, faces, uv, orig, 0, sdf, body_min_y=-10.0)
+    assert crossed.self_crossings >= 10 and crossed.ok      # under GCD's 500
+    monkeypatch.setattr(metrics, "MAX_SELF_CROSSINGS", crossed.self_crossings - 1)
+    again = measure(pos, faces, uv, orig, 0, sdf, body_min_y=-10.0)
+    assert again.failure_kinds == ["self"] and "self-intersections" in again.failures[0]
+    pos, uv, faces, orig = garment([0.0, 0.0, 20.0])             # the second sheet moved away
+    apart = measure(pos, faces, uv, orig, 0, sdf, body_min_y=-10.0)
+    assert apart.self_crossings == 0 and apart.ok

@@ -106,8 +106,12 @@ def test_waist_hold_and_floor():
 
 
 STRETCH = ("stretch", "only 92.0% of edges within ±10% of rest length (need 95%; p5 0.96, p95 1.13)")
-RESTING = ("resting", "median distance to the body 4.7 cm >= 3.0 cm (not resting on the body)")
-UNSETTLED = ("settle", "did not settle in 110 frames (95th-percentile speed 0.171 m/s)")
+BODY = ("body", "41 cloth edges cross the body (limit 35, GarmentCodeData's filter)")
+FELL = ("fell", "garment fell or exploded (p99 distance to body 75 cm, lowest point -3 cm vs "
+                "floor 0 cm)")
+SELF = ("self", "812 cloth self-intersections (edge-triangle crossings; limit 500)")
+UNSETTLED = ("settle", "did not settle in 110 frames (3.2% of the vertices still moved more than "
+                       "0.03 cm in the last frame)")
 
 
 def _fake_drape(pipeline, outcomes):
@@ -135,8 +139,10 @@ def test_recipes_are_chosen_by_the_failure_kind_not_the_message(monkeypatch):
     from gcdts.drape import pipeline
     from gcdts.drape.metrics import FAILURE_KINDS, DrapeQuality
     for outcomes, tried in [((("stretch", "edges too long"), None), ["coarse-vbd", "limited-vbd"]),
-                            ((("resting", "only 92.0% of edges within ±10% of rest length"), None),
-                             ["coarse-vbd", "soft-vbd"])]:
+                            ((("body", "only 92.0% of edges within ±10% of rest length"), None),
+                             ["coarse-vbd", "soft-vbd"]),
+                            ((("self", "only 92.0% of edges within ±10% of rest length"), None),
+                             ["coarse-vbd", "contact-vbd"])]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
         r = pipeline.drape_with_recipes(None, None, None, sdf=object())
@@ -149,22 +155,25 @@ def test_recipes_are_chosen_by_the_failure_kind_not_the_message(monkeypatch):
 
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
     """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
-    missed (limited-vbd and staged for stretch / settling, soft-vbd, snap and hang-vbd for
-    resting); the
-    first drape that passes is kept, else the first one; every attempt is recorded."""
+    missed (limited-vbd and staged for stretch / settling, soft-vbd and snap for body crossings
+    and falls, contact-vbd for self-intersections, hang-vbd for falls); the first drape that
+    passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
-    cv, lv, sv, hv = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd"
+    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "contact-vbd"]
+    cv, lv, sv, hv, ct = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd", "contact-vbd"
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, [cv], 1.0, cv),
             ((STRETCH, None), True, [cv, lv], 2.0, lv),
             ((STRETCH, STRETCH, None), True, [cv, lv, "staged"], 3.0, "staged"),
             ((STRETCH, STRETCH, STRETCH), True, [cv, lv, "staged"], 1.0, cv),
-            ((RESTING, None), True, [cv, sv], 2.0, sv),
-            ((RESTING, RESTING, None), True, [cv, sv, "snap"], 3.0, "snap"),
-            ((UNSETTLED, RESTING, RESTING, None), True, [cv, lv, "staged", sv], 4.0, sv),
+            ((BODY, None), True, [cv, sv], 2.0, sv),
+            ((BODY, BODY, None), True, [cv, sv, "snap"], 3.0, "snap"),
+            ((UNSETTLED, BODY, BODY, None), True, [cv, lv, "staged", sv], 4.0, sv),
+            ((SELF, None), True, [cv, ct], 2.0, ct),
+            ((STRETCH, SELF, SELF, None), True, [cv, lv, "staged", ct], 4.0, ct),
+            ((SELF, SELF), True, [cv, ct], 1.0, cv),
             ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
@@ -186,14 +195,17 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         assert "staged" not in by or (by["staged"].solver == "style3d"
                                       and by["staged"].sew_frames == 7)
         assert "snap" not in by or by["snap"].sew_frames == 0
+        assert ct not in by or (by[ct].solver == "vbd" and by[ct].self_contact
+                                and by[ct].coarse_spacing == 3.0 and by[ct].strain_limit == 0.0)
+        assert all(c.self_contact == (name == ct) for name, c in by.items())
         assert "soft-vbd" not in by or (by["soft-vbd"].solver == "vbd"
                                         and by["soft-vbd"].coarse_spacing == 2.0
                                         and by["soft-vbd"].bend_ke == 0.1)
 
-    # hang-vbd, when added (`--recipes ...,hang-vbd`), runs after the other resting fallbacks,
-    # never for stretch alone
-    for outcomes, tried, kept in [((RESTING,) * 3 + (None,), [cv, sv, "snap", hv], 4.0),
-                                  ((RESTING,) * 4, [cv, sv, "snap", hv], 1.0),
+    # hang-vbd, when added (`--recipes ...,hang-vbd`), runs after the other fallbacks for a
+    # fall, never for stretch alone
+    for outcomes, tried, kept in [((FELL,) * 3 + (None,), [cv, sv, "snap", hv], 4.0),
+                                  ((FELL,) * 4, [cv, sv, "snap", hv], 1.0),
                                   ((STRETCH,) * 3, [cv, lv, "staged"], 1.0)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)

@@ -520,3 +520,34 @@ def test_failed_reannotation_fails_the_cli(fake_dataset, tmp_path):
     assert {rec["id"] for rec in qa["samples"]} == {victim}
     checks = {f["check"] for f in qa["samples"][0]["flags"]}
     assert checks == {"stale", "failed"}, qa["samples"][0]["flags"]
+
+
+def test_drape_records_give_the_distance_distribution(fake_dataset, tmp_path):
+    """The median distance to the body is a recorded figure, not a gate: QA shows its
+    distribution (and the intersection counts) over the samples whose garment a drape run made,
+    read from that run's manifest; GCD's own sims have no record and are left out."""
+    from gcdts.qa.drape import drape_values
+    ds = copy_dataset(fake_dataset, tmp_path / "ds")
+    run = tmp_path / "run"
+    ids = sorted(p.name for p in (ds / "samples").iterdir())
+    lines = []
+    for k, sid in enumerate(ids[:2]):
+        (run / "samples" / sid).mkdir(parents=True)
+        q = {"median_body_cm": 1.5 + 2.0 * k, "body_crossings": 3 * k, "self_crossings": 100 + k,
+             "stretch_ok_fraction": 0.97, "ok": True}
+        lines.append({"id": sid, "stage": "drape", "status": "failed", "quality": {"median_body_cm": 99.0}})
+        lines.append({"id": sid, "stage": "drape", "status": "done", "quality": q})
+        scene = ds / "samples" / sid / "scene.json"
+        d = json.loads(scene.read_text())
+        d["garment"]["source"] = str(run / "samples" / sid)
+        scene.write_text(json.dumps(d))
+    (run / "manifest.jsonl").write_text("\n".join(json.dumps(x) for x in lines) + "\nnot json\n")
+    assert drape_values(ds / "samples" / ids[0])["drape.median_body_cm"] == [1.5]
+    assert drape_values(ds / "samples" / ids[2]) == {}          # GCD's own sim: no drape record
+    res = run_qa(ds, tmp_path / "qa", workers=1)
+    dist = res.summary["distributions"]
+    assert dist["drape.median_body_cm"]["n"] == 2
+    assert dist["drape.median_body_cm"]["max"] == pytest.approx(3.5)
+    assert dist["drape.self_crossings"]["min"] == pytest.approx(100)
+    html = (tmp_path / "qa" / "report.html").read_text()
+    assert "drape quality (2 of 3 samples" in html and "recorded, not a gate" in html

@@ -15,19 +15,28 @@ from scipy.spatial import cKDTree
 
 from gcdts.drape.intersect import body_crossings, self_crossings, unique_edges, weld
 
-# Gates (issue 4). GCD's own sims of the 5 reference samples are measured against the same gates
-# in docs/draping.md.
+# Gates. GCD's own sims of the 5 reference samples pass every one of them on the bodies GCD
+# draped them on (tests/test_drape_gates.py; figures in docs/draping.md "Acceptance").
 MAX_SEAM_GAP_CM = 0.5
 MAX_INSIDE_FRACTION = 0.01
 STRETCH_TOL = 0.10
-MIN_STRETCH_OK = 0.95
-MAX_MEDIAN_BODY_CM = 3.0
+# Edges within ±10% of rest: GCD's own sims reach 90.0% (pants rand_2CU0AIB2VI, tighter than
+# its body) to 99.6%; 85% passes them with a margin and still fails the drapes that stretch
+# visibly (snap's pants at 77-86%, a tapered skirt pulled over the thighs).
+MIN_STRETCH_OK = 0.85
 MAX_P99_BODY_CM = 60.0          # beyond: exploded / flung away
 INSIDE_TOL_CM = 0.05            # deeper than this counts as inside
+# GarmentCodeData's intersection filter (gcdts.drape.intersect counts them its way): its dataset
+# configs reject above 35 (or 30) body and 500 (or 300) self intersections. GCD's own sims of the
+# 5 samples: body 0-10, self 0-166. We take GCD's looser pair: 35 and 500.
+MAX_BODY_CROSSINGS = 35
+MAX_SELF_CROSSINGS = 500
+# The median distance to the body is a recorded figure, not a gate: GCD's own gored dress rests
+# 3.49 cm from its body, and the old 3 cm gate kept a crumpled drape of it over a faithful one.
 
 # The kind of each missed gate, recorded beside its message: drape recipes are chosen by kind
 # (gcdts.drape.pipeline.RECIPE_TARGETS), never by the wording of a message.
-FAILURE_KINDS = ("blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other")
+FAILURE_KINDS = ("blew up", "seam", "inside", "stretch", "body", "self", "fell", "settle", "other")
 
 
 @dataclass
@@ -37,13 +46,13 @@ class DrapeQuality:
     stretch_ok_fraction: float      # edges within ±10% of their rest (2D) length
     stretch_p5: float
     stretch_p95: float
-    median_body_cm: float           # median unsigned vertex–body distance
+    median_body_cm: float           # median unsigned vertex–body distance (recorded, no gate)
     p99_body_cm: float
     min_y_cm: float                 # lowest garment point (the floor is y = body min)
     body_min_y_cm: float
     finite: bool
     # GCD's intersection counts of the welded garment (gcdts.drape.intersect): cloth edges
-    # crossing the body, cloth (edge, triangle) pairs crossing; recorded, not yet gates
+    # crossing the body, cloth (edge, triangle) pairs crossing; gated at MAX_*_CROSSINGS
     body_crossings: int = -1
     self_crossings: int = -1
     failures: list[str] = field(default_factory=list)        # one message per missed gate
@@ -187,9 +196,12 @@ def measure(vertices: np.ndarray, faces: np.ndarray, uv2d: np.ndarray, orig_id: 
         q.fail("stretch", f"only {100 * ok:.1f}% of edges within ±{100 * STRETCH_TOL:.0f}% of rest "
                           f"length (need {100 * MIN_STRETCH_OK:.0f}%; p5 {q.stretch_p5:.2f}, "
                           f"p95 {q.stretch_p95:.2f})")
-    if q.median_body_cm >= MAX_MEDIAN_BODY_CM:
-        q.fail("resting", f"median distance to the body {q.median_body_cm:.1f} cm >= "
-                          f"{MAX_MEDIAN_BODY_CM} cm (not resting on the body)")
+    if q.body_crossings > MAX_BODY_CROSSINGS:
+        q.fail("body", f"{q.body_crossings} cloth edges cross the body (limit "
+                       f"{MAX_BODY_CROSSINGS}, GarmentCodeData's filter)")
+    if q.self_crossings > MAX_SELF_CROSSINGS:
+        q.fail("self", f"{q.self_crossings} cloth self-intersections (edge-triangle crossings; "
+                       f"limit {MAX_SELF_CROSSINGS}, GarmentCodeData's filter)")
     if q.p99_body_cm >= MAX_P99_BODY_CM or q.min_y_cm < body_min_y - 1.0:
         q.fail("fell", f"garment fell or exploded (p99 distance to body {q.p99_body_cm:.0f} cm, "
                           f"lowest point {q.min_y_cm:.0f} cm vs floor {body_min_y:.0f} cm)")

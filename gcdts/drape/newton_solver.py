@@ -107,11 +107,12 @@ class NewtonConfig:
     relax_frames: int = 0             # final frames with stiffer, better-converged cloth
     relax_stiffness: float = 10.0     # × stretch_ke during the relaxation
     relax_iterations: int = 8
-    settle_speed: float = 0.1         # m/s: settled when the 95th-percentile speed is below this
-    # "p95": the test above; "gcd": GarmentCodeData's static-equilibrium rule (non_static_share:
-    # fewer than static_percent % of the vertices move more than static_threshold_cm per frame,
-    # L1). Not the default until measured on the 100 designs (issue 16).
-    settle_rule: str = "p95"
+    # "gcd" (default): GarmentCodeData's static-equilibrium rule (non_static_share): settled when
+    # fewer than static_percent % of the vertices move more than static_threshold_cm (L1) in a
+    # frame at 60 fps; "p95": the 95th-percentile frame-to-frame speed is below settle_speed (the
+    # rule before; it let a skirt creeping at ~4 cm/s count as settled)
+    settle_speed: float = 0.1
+    settle_rule: str = "gcd"
     static_threshold_cm: float = 0.03
     static_percent: float = 1.5
     sew_frames: int = 30              # frames over which the rest shape morphs from the box mesh
@@ -119,6 +120,10 @@ class NewtonConfig:
     sew_gravity: float = 0.0          # gravity scale while sewing
     solver: str = "style3d"           # "style3d" or "vbd" (Newton's vertex block descent)
     vbd_iterations: int = 10          # VBD sweeps per substep
+    self_contact: bool = False        # VBD cloth-cloth contact (Newton's particle self-contact:
+                                      # vertex-triangle and edge-edge, within self_contact_radius)
+    self_contact_radius: float = 0.002   # m kept between cloth layers
+    self_contact_margin: float = 0.004   # m: pairs closer than this are collision candidates
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
@@ -145,6 +150,8 @@ class SimResult:
     seconds: float
     settled: bool
     final_speed: float        # m/s, 95th percentile of frame-to-frame speed at the end
+    non_static: float = float("nan")   # share of vertices that moved > static_threshold_cm in
+                                       # the last frame (GCD's static test; settled: < 1.5%)
     history: list | None = None   # per frame: (p50, p95, p99, max) speed m/s, argmax vertex
 
 
@@ -245,7 +252,12 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
         model.tri_poses.assign(np.linalg.inv(d).astype(np.float32))
         if getattr(model, "edge_rest_angle", None) is not None:
             model.edge_rest_angle.zero_()
-        return model, SolverVBD(model, iterations=cfg.vbd_iterations)
+        if not cfg.self_contact:
+            return model, SolverVBD(model, iterations=cfg.vbd_iterations)
+        return model, SolverVBD(model, iterations=cfg.vbd_iterations,
+                                particle_enable_self_contact=True,
+                                particle_self_contact_radius=cfg.self_contact_radius,
+                                particle_self_contact_margin=cfg.self_contact_margin)
     SolverStyle3D.register_custom_attributes(builder)
     style3d.add_cloth_mesh(
         builder, pos=wp.vec3(0.0, 0.0, 0.0), rot=wp.quat_identity(), vel=wp.vec3(0.0, 0.0, 0.0),
@@ -257,7 +269,8 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
         edge_aniso_ke=wp.vec3(2.0e-5 * b, 1.0e-5 * b, 5.0e-6 * b))
     model = builder.finalize(device="cpu")
     solver = SolverStyle3D(model, config=SolverStyle3D.Config(iterations=cfg.iterations))
-    solver.collision = None       # cloth self-collision off: 5-10x slower on CPU (docs)
+    if not cfg.self_contact:
+        solver.collision = None   # cloth self-collision off: 5-10x slower on CPU (docs)
     return model, solver
 
 
@@ -290,6 +303,9 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     model, solver = _build(cfg, wp, newton, positions, faces, panel_uv, panel_faces)
     state0, state1 = model.state(), model.state()
     control = model.control()
+    # Style3D's cloth self-collision reads a (here empty) particle soft-contact buffer: the body
+    # is handled by our projection, not by Newton's collision pipeline
+    contacts = (newton.Contacts(0, 0) if cfg.self_contact and cfg.solver == "style3d" else None)
 
     body_faces_i = wp.array(np.asarray(body_faces, np.int32).ravel(), dtype=int)
     mesh = wp.Mesh(points=wp.array(body_start, dtype=wp.vec3), indices=body_faces_i)
@@ -336,7 +352,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     if cfg.settle_rule not in SETTLE_RULES:
         raise ValueError(f"unknown settle_rule {cfg.settle_rule!r} (known: {', '.join(SETTLE_RULES)})")
     settled = still = False
-    speed = float("inf")
+    speed = moving = float("inf")
     frame = 0
     prev = state0.particle_q.numpy().copy()
     # the final stiff relaxation is a Style3D setting (stiffness and iterations of that solver)
@@ -366,7 +382,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             mesh.refit()
         for _ in range(cfg.substeps):
             state0.clear_forces()
-            solver.step(state0, state1, control, None, dt)
+            solver.step(state0, state1, control, contacts, dt)
             state0, state1 = state1, state0
             if len(attach) and frame <= cfg.attach_release:
                 wp.launch(_attach_kernel, len(attach), [mesh.id, ids, heights, axis,
@@ -394,8 +410,9 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             history.append((float(np.median(sp)), float(np.percentile(sp, 95)),
                             float(np.percentile(sp, 99)), float(sp.max()), int(np.argmax(sp))))
         speed = float(np.percentile(sp, SETTLE_PERCENTILE))
+        moving = non_static_share(disp, cfg.static_threshold_cm)
         if cfg.settle_rule == "gcd":
-            still = non_static_share(disp, cfg.static_threshold_cm) < cfg.static_percent / 100.0
+            still = moving < cfg.static_percent / 100.0
         else:
             still = speed < cfg.settle_speed
         if frame >= cfg.min_frames and still and relax_from is None:
@@ -405,4 +422,4 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         # a relaxation runs to max_frames: settled is judged on its last frame
         settled = still
     return SimResult(state0.particle_q.numpy().astype(np.float64), frame,
-                     time.perf_counter() - t_start, settled, speed, history)
+                     time.perf_counter() - t_start, settled, speed, history, moving)

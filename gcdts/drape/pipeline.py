@@ -108,11 +108,18 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
     quality = measure(out, box.faces, box.uv2d, box.orig_id, box.n_stitch_vertices, sdf,
                       float(np.min(body_vertices[:, 1])))
     if not res.settled:
-        quality.fail("settle", f"did not settle in {res.frames} frames (95th-percentile speed "
-                     f"{res.final_speed:.3f} m/s)")
+        if cfg.settle_rule == "gcd":
+            quality.fail("settle", f"did not settle in {res.frames} frames "
+                         f"({100 * res.non_static:.1f}% of the vertices still moved more than "
+                         f"{cfg.static_threshold_cm} cm in the last frame; GCD's static rule "
+                         f"needs under {cfg.static_percent}%)")
+        else:
+            quality.fail("settle", f"did not settle in {res.frames} frames (95th-percentile "
+                         f"speed {res.final_speed:.3f} m/s)")
     t2 = time.perf_counter()
     solver = {"name": f"newton-{cfg.solver}", "frames": res.frames, "settled": res.settled,
-              "final_speed": res.final_speed, "config": cfg.to_dict(),
+              "final_speed": res.final_speed, "non_static": (round(float(res.non_static), 5) if np.isfinite(res.non_static)
+                             else None), "config": cfg.to_dict(),
               "n_vertices": int(len(welded)), "n_faces": int(len(box.faces)),
               "waist_level_cm": waist}
     if coarse_info is not None:
@@ -140,7 +147,12 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     from gcdts.drape.transfer import transfer_positions
 
     bv = body_vertices / 100.0
-    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0)
+    # the coarse stage is a schedule, not the acceptance: it stops by the speed test it was tuned
+    # with (GCD's static rule there ran the tiered dress rand_ZQFHURJ27G 185 coarse frames instead
+    # of ~70, 7x the time, for the same drape), and without self-contact (VBD's cloth contact on
+    # the 3 cm mesh left the crossings of the final drape as they were at 3x the coarse time;
+    # the coarse drapes measured had none: they arise in the full-mesh settle)
+    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95", self_contact=False)
     if cfg.coarse_frames > 0:
         ccfg = replace(ccfg, max_frames=cfg.coarse_frames, min_frames=int(0.8 * cfg.coarse_frames))
     if cfg.coarse_damping >= 0:
@@ -191,6 +203,10 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   creeping inward when the other recipes stopped hang closer to the body, as GCD's do (a
 #   gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage; GCD's own sim 5.2 cm);
 #   about three times soft-vbd's time.
+# - contact-vbd: coarse-vbd with Style3D's cloth self-collision on in the full-mesh settle (it
+#   shares coarse-vbd's coarse drape). The crossings GCD's self filter counts arise in that
+#   settle (synth_7_00104: coarse drape 0, carried to the full mesh 0, after the settle 843; with
+#   self-collision 5), at about 9x the settle's time on the CPU: the fallback for "self" only.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -200,12 +216,14 @@ COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_lim
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
+CONTACT_VBD = {**COARSE_VBD, "self_contact": True}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
-           "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD}
+           "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
+           "contact-vbd": CONTACT_VBD}
 # hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
 # run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
 # (docs/benchmarks.md), at 4-10 min each
-DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
+DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "contact-vbd")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
 # counts as "other"). Measured on 100 GCD designs after a failed coarse-vbd attempt
@@ -213,13 +231,18 @@ DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # none of 21 resting failures; snap rescued 5 of 21 resting failures and none of 18 stretch
 # failures; strain limiting rescued stretch failures (limited-vbd 16 of 26 tried), the
 # softer, finer soft-vbd resting ones (5 of 22).
+# Since the resting gate was dropped (issue 16), soft-vbd, snap and hang-vbd, measured on resting
+# failures, are tried for drapes that fell and (soft-vbd, snap: a different start, not yet
+# measured on such failures) for body crossings; "self" goes to contact-vbd.
 RECIPE_TARGETS = {
-    "coarse-vbd": {"blew up", "seam", "inside", "stretch", "resting", "fell", "settle", "other"},
+    "coarse-vbd": {"blew up", "seam", "inside", "stretch", "body", "self", "fell", "settle",
+                   "other"},
     "limited-vbd": {"blew up", "seam", "inside", "stretch", "settle", "other"},
     "staged": {"blew up", "seam", "inside", "stretch", "settle", "other"},
-    "soft-vbd": {"resting", "fell"},
-    "snap": {"resting", "fell"},
-    "hang-vbd": {"resting", "fell"},
+    "soft-vbd": {"fell", "body"},
+    "snap": {"fell", "body"},
+    "hang-vbd": {"fell"},
+    "contact-vbd": {"self"},
 }
 
 

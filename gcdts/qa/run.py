@@ -19,6 +19,7 @@ from gcdts.dataset.store import DatasetError, sample_garment_texture
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
 from gcdts.qa.checks import check_sample, seam_cue_views
+from gcdts.qa.drape import drape_values
 from gcdts.qa.report import STAT_HEADER, Raw, esc, fmt, img, render_html, stat_rows, table
 from gcdts.qa.thresholds import Thresholds
 
@@ -47,6 +48,7 @@ def _check_one(args):
     folder, th, nominal, pfolder = args
     try:
         r = check_sample(folder, th, nominal)
+        r["values"].update(drape_values(folder))
         if pfolder is not None:
             # the same sample in the paired dataset: only its seam-cue figure
             r["paired"] = {"garment_texture": sample_garment_texture(pfolder),
@@ -318,7 +320,8 @@ def _sections(ds, s, man, agg, th, info) -> dict[str, str]:
     over = table([[o["id"], o["patches"], o["curves"]] for o in s["over_budget"]["samples"]],
                  ["over budget", "patches", "curves"]) if s["over_budget"]["count"] else \
         "<p class=ok>no sample exceeds the query budget</p>"
-    P["topology"] = "<div class=figs>" + "".join(img(f) for f in figs) + "</div>" + budget + over
+    P["topology"] = ("<div class=figs>" + "".join(img(f) for f in figs) + "</div>" + budget + over
+                     + drape_section(s, agg))
     cat = s["coverage"]["categorical"]
     cat_rows = [[k, len(cnt), ", ".join(f"{v} ({n})" for v, n in list(cnt.items())[:6])]
                 for k, cnt in cat.items()]
@@ -433,3 +436,21 @@ def flagged_table(jsonl: str | Path, failed: list[tuple[str, str]], limit: int =
                              f["message"]])
     return table(rows, ["sample", "check", "severity", "message"]) if rows else \
         "<p class=ok>no sample is flagged</p>"
+
+
+def drape_section(s: dict, agg: Aggregator) -> str:
+    """The drape record's figures (median distance to the body: recorded, not a gate; GCD's
+    intersection counts; stretch) over the samples whose garment a drape run made."""
+    names = {"drape.median_body_cm": "median distance to the body, cm (recorded, not a gate)",
+             "drape.body_crossings": "cloth edges crossing the body (gate: GCD's filter)",
+             "drape.self_crossings": "cloth self-intersections (gate: GCD's filter)",
+             "drape.stretch_ok_fraction": "edges within ±10% of rest length"}
+    rows = stat_rows(s["distributions"], {k: v for k, v in names.items() if k in s["distributions"]})
+    n = agg.values["drape.median_body_cm"].n if "drape.median_body_cm" in agg.values else 0
+    head = (f"<h4>drape quality ({n} of {agg.n_checked} samples have a drape run's record; the "
+            f"others are GCD's own sims)</h4>")
+    if not rows:
+        return head + "<p class=muted>no drape records</p>"
+    lk = agg.values["drape.median_body_cm"]
+    fig = img(pictures.histogram(lk.res, "median distance to the body", "cm", {})) if lk.n else ""
+    return head + table(rows, STAT_HEADER) + "<div class=figs>" + fig + "</div>"
