@@ -46,8 +46,19 @@ def _rgb(text):
               help="Extra folders to look for body meshes in (GCD body-shape sets).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Dataset seed.")
 @click.option("--usd", is_flag=True, help="Also write scene.usdc per sample (usd-core).")
-@click.option("--workers", type=int, default=1, show_default=True, help="Worker processes.")
-@click.option("--threads", type=int, default=None, help="Cycles threads per worker [default: CPUs / workers].")
+@click.option("--workers", type=int, default=1, show_default=True,
+              help="Worker processes (with --executor ray: N > 1 caps the samples in flight; "
+                   "1 leaves it to the cluster's size).")
+@click.option("--threads", type=int, default=None,
+              help="Cycles threads per worker [default: CPUs / workers; with --executor ray: 1]; "
+                   "with --executor ray each sample's task declares this many CPUs.")
+@click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
+              show_default=True,
+              help="Where samples render: worker subprocesses here, or one Ray task per sample "
+                   "(needs Ray and a dataset folder every node can write; docs/render.md).")
+@click.option("--ray-address", default=None, metavar="HOST:PORT",
+              help="Ray cluster to run on (its head node, ray://HOST:PORT or auto) "
+                   "[default: start a local Ray instance]; needs --executor ray.")
 @click.option("--items-per-worker", type=int, default=20, show_default=True,
               help="Recycle a worker after this many samples.")
 @click.option("--max-worker-mb", type=float, default=4000, show_default=True,
@@ -71,8 +82,8 @@ def _rgb(text):
               help="Where generated fabrics are cached [default: $GCDTS_CACHE or ~/.cache/gcdts].")
 def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, background, textures,
                no_builtin_fabrics, user_fabric_prob, body_textures, body_dirs, seed, usd, workers,
-               threads, items_per_worker, max_worker_mb, timeout, limit, only, shard, retry_failed,
-               force_config, garment_texture, texture_cache):
+               threads, executor, ray_address, items_per_worker, max_worker_mb, timeout, limit,
+               only, shard, retry_failed, force_config, garment_texture, texture_cache):
     """Render draped garments on their bodies: four jittered views per sample with Cycles.
 
     Writes DATASET/samples/<garment folder name>/ (RGB views, 16-bit panel index maps, depth
@@ -90,6 +101,16 @@ def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, ba
     from gcdts.textures.library import scan_user_dir
     from gcdts.textures.skin import scan_body_maps
 
+    if ray_address and executor != "ray":
+        raise click.UsageError("--ray-address needs --executor ray")
+    if executor == "ray":
+        from gcdts.dataset.ray_pool import check_reachable, import_ray
+        try:
+            import_ray()
+            if ray_address:
+                check_reachable(ray_address)
+        except GcdtsError as exc:
+            raise click.ClickException(str(exc)) from exc
     try:
         paths = [str(find_template(t, "lighting").resolve()) for t in lighting] or \
             [str(p) for p in builtin_templates("lighting")]
@@ -165,8 +186,8 @@ def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, ba
                                  items_per_worker=items_per_worker, max_worker_mb=max_worker_mb,
                                  timeout_s=timeout, only=only, retry_failed=retry_failed,
                                  limit=limit, force_config=force_config, on_start=on_start,
-                                 shard=parse_shard(shard),
-                                 on_result=on_result)
+                                 shard=parse_shard(shard), executor=executor,
+                                 ray_address=ray_address, on_result=on_result)
     except GcdtsError as exc:
         raise click.ClickException(str(exc)) from exc
     finally:

@@ -19,8 +19,9 @@ from typing import Callable
 
 import numpy as np
 
-from gcdts.dataset.executor import WorkerPool, WorkItem
+from gcdts.dataset.executor import WorkItem
 from gcdts.dataset.locks import exclusive_lock, process_alive
+from gcdts.dataset.pools import make_pool
 from gcdts.dataset.store import (DEFAULT_GARMENT_TEXTURE, VIEWS, Dataset, DatasetError,
                                  atomic_write_json, open_dataset, sample_garment_texture, shard_of,
                                  staging_host)
@@ -29,6 +30,8 @@ from gcdts.render.job import STAGE, recover_record
 from gcdts.render.subject import find_garment_folders
 from gcdts.render.template import TemplateError, load_template
 
+# What a worker runs per sample (a module path: the pool imports it in the worker).
+WORKER_TARGET = "gcdts.render.job:worker_task"
 # Settings that never change a pixel: a rerun may differ in these.
 RUNTIME_KEYS = ("texture_cache",)
 # Settings added after datasets were rendered without them: the value those datasets had.
@@ -192,9 +195,14 @@ class RunSummary:
 def render_dataset(garment_roots, out, config: RenderConfig, *, workers=1, threads=None,
                    items_per_worker=20, max_worker_mb=4000.0, timeout_s=900.0, only=(),
                    retry_failed=False, limit=None, force_config=False, shard=None,
+                   executor: str = "local", ray_address: str | None = None,
                    on_start: Callable[[Plan], None] | None = None,
                    on_result: Callable[[dict], None] | None = None) -> RunSummary:
-    """Render every garment folder under ``garment_roots`` that is not done yet into ``out``."""
+    """Render every garment folder under ``garment_roots`` that is not done yet into ``out``.
+
+    ``executor``: "local" (``workers`` subprocesses here) or "ray" (one Ray task per sample,
+    each declaring ``threads`` CPUs (default 1) and ``max_worker_mb`` memory, on the cluster at
+    ``ray_address`` or a local Ray instance; ``workers`` > 1 then caps the samples in flight)."""
     t0 = time.monotonic()
     root = Path(out)
     with dataset_lock(root, shard):
@@ -227,17 +235,22 @@ def render_dataset(garment_roots, out, config: RenderConfig, *, workers=1, threa
                 on_result({"id": sid, "status": "failed", "error": err})
         if on_start:
             on_start(plan)
-        n_threads = threads or max(1, (os.cpu_count() or 1) // max(1, workers))
+        if executor == "ray":
+            n_threads = threads or 1
+        else:
+            n_threads = threads or max(1, (os.cpu_count() or 1) // max(1, workers))
         restyle = set(plan.restyle)
         items = [WorkItem(sid, {"garment_dir": str(folder), "dataset": str(root),
                                 "config": config.to_dict(), "threads": n_threads,
                                 "replace": sid in restyle})
                  for sid, folder in plan.todo]
         sources = {sid: str(folder) for sid, folder in plan.todo}
-        pool = WorkerPool("gcdts.render.job:worker_task", workers=workers,
-                          items_per_worker=items_per_worker, timeout_s=timeout_s,
-                          max_rss_mb=max_worker_mb, log_dir=root / "logs",
-                          env={"OMP_NUM_THREADS": n_threads})
+        pool = make_pool(executor, WORKER_TARGET,
+                         workers=workers if executor == "local" or workers > 1 else None,
+                         items_per_worker=items_per_worker, timeout_s=timeout_s,
+                         max_rss_mb=max_worker_mb, log_dir=root / "logs",
+                         env={"OMP_NUM_THREADS": n_threads}, ray_address=ray_address,
+                         cpus_per_item=n_threads)
         for res in pool.run(items):
             if res.ok:
                 rec = {"id": res.id, "stage": STAGE, "status": "done", **res.value,
