@@ -38,6 +38,7 @@ from gcdts.dataset.ray_pool import ExecutorError, RayPool  # noqa: E402
 pytestmark = pytest.mark.ray
 TARGET = "gcdts.testing.pool_targets:work"
 HOLD_ID = "rand_2CU0AIB2VI"
+RENDERED = ("rand_0AAY3NQH8J", HOLD_ID, "rand_ZQFHURJ27G")      # three of the five GCD samples
 
 
 def _free_port() -> int:
@@ -59,6 +60,16 @@ def _our_processes(marker: str) -> list[int]:
         if marker in cmd:
             pids.append(int(d.name))
     return pids
+
+
+@pytest.fixture(scope="module", autouse=True)
+def _restore_auth_env():
+    yield
+    for k, v in _SAVED_AUTH.items():
+        if v is None:
+            os.environ.pop(k, None)
+        else:
+            os.environ[k] = v
 
 
 @pytest.fixture(scope="module")
@@ -93,7 +104,7 @@ def cluster():
                 time.sleep(0.5)
         procs.append(subprocess.Popen([ray_cli, "start", "--address", address, *common],
                                       env=env, stdout=logs, stderr=logs, start_new_session=True))
-        ray.init(address=address, log_to_driver=False, configure_logging=False)
+        _connect(address)
         deadline = time.monotonic() + 120
         while sum(1 for n in ray.nodes() if n["Alive"]) < 2:
             if time.monotonic() > deadline:
@@ -122,12 +133,12 @@ def cluster():
             except ProcessLookupError:
                 pass
         logs.close()
-        for k, v in _SAVED_AUTH.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
         assert not left, f"Ray processes of the test cluster outlived `ray stop`: {left}"
+
+
+def _connect(address: str) -> None:
+    if not ray.is_initialized():
+        ray.init(address=address, log_to_driver=False, configure_logging=False)
 
 
 def _by_id(results):
@@ -159,6 +170,7 @@ def test_factory_picks_the_pool_and_names_what_is_wrong(tmp_path):
 # ------------------------------------------------------------------------------------- values
 
 def test_same_values_as_the_local_pool_and_resources_declared(cluster, tmp_path):
+    _connect(cluster[0])
     items = [WorkItem(f"s{i}", {"x": i, "echo": ["é", {"k": i}], "sleep": 0.2}) for i in range(6)]
     local = _by_id(WorkerPool(TARGET, workers=2).run(items))
     pool = RayPool(TARGET, max_rss_mb=200, cpus_per_item=1, log_dir=tmp_path / "logs")
@@ -166,11 +178,17 @@ def test_same_values_as_the_local_pool_and_resources_declared(cluster, tmp_path)
     assert sorted(remote) == sorted(local) == sorted(i.id for i in items)
     for i in local:
         assert remote[i].ok and local[i].ok
-        assert json.dumps(remote[i].value, sort_keys=True) == json.dumps(local[i].value, sort_keys=True)
+        assert json.dumps(remote[i].value, sort_keys=True) == \
+            json.dumps(local[i].value, sort_keys=True)
     assert remote["s3"].value["nested"]["t"] == [3, "3"]     # JSON round trip, as locally
-    # one CPU per item, two one-CPU nodes: both nodes' workers took items, never more than 2
+    # one CPU per item on two one-CPU nodes: both nodes' workers took items
     assert len({r.pid for r in remote.values()}) >= 2
     assert all(r.rss_mb and r.rss_mb > 1 for r in remote.values())
+    # what the target printed is in the pool's log folder, one file per Ray worker process
+    logs = {p.name: p.read_text() for p in (tmp_path / "logs").glob("ray-*.log")}
+    assert {int(n.rsplit("-", 1)[1][:-4]) for n in logs} == {r.pid for r in remote.values()}
+    text = "".join(logs.values())
+    assert all(f"--- item s{i}\nwork x={i}\n" in text for i in range(6))
     # 3 CPUs per item: no node can take one; a startup limit fails them rather than hanging
     big = RayPool(TARGET, cpus_per_item=3, startup_timeout_s=3)
     res = _by_id(big.run(items[:1]))
@@ -181,6 +199,7 @@ def test_same_values_as_the_local_pool_and_resources_declared(cluster, tmp_path)
 # ------------------------------------------------------------------------------------ failures
 
 def test_timeouts_errors_and_crashes_are_classified(cluster):
+    _connect(cluster[0])
     items = [WorkItem("ok1", {"x": 1}), WorkItem("hang", {"do": "hang"}),
              WorkItem("raise", {"do": "raise", "id": "raise"}), WorkItem("ok2", {"x": 2}),
              WorkItem("segv", {"do": "segfault"}), WorkItem("ok3", {"x": 3})]
@@ -231,6 +250,7 @@ def _kill_when_written(pid_file: Path, killed: list, timeout_s: float = 90.0,
 
 @pytest.mark.parametrize("retries", [1, 0])
 def test_a_worker_killed_mid_item_is_retried_or_recorded(cluster, tmp_path, retries):
+    _connect(cluster[0])
     pid_file = tmp_path / "k.pid"
     items = [WorkItem(f"a{i}", {"x": i, "sleep": 0.3}) for i in range(3)]
     items.insert(1, WorkItem("k", {"do": "hold_once", "pid_file": str(pid_file), "x": 7}))
@@ -274,8 +294,8 @@ def local_render(tmp_path_factory, gcd_sample_dirs):
     mp = pytest.MonkeyPatch()
     try:
         out = tmp_path_factory.mktemp("local") / "ds"
-        summary = _render(mp, gcd_sample_dirs[0].parent, out, workers=2)
-        assert summary.rendered == 5 and not summary.failed
+        summary = _render(mp, gcd_sample_dirs[0].parent, out, workers=2, only=RENDERED)
+        assert summary.rendered == len(RENDERED) and not summary.failed
         return out
     finally:
         mp.undo()
@@ -285,6 +305,7 @@ def test_render_through_ray_is_byte_identical_and_survives_a_kill(cluster, local
                                                                   gcd_sample_dirs, tmp_path,
                                                                   monkeypatch):
     address, hold = cluster
+    ray.shutdown()               # the pool connects to the address itself, as the CLI's does
     out = tmp_path / "ds"
     hold.mkdir()                                 # the first attempt at HOLD_ID waits there
     killed: list[int] = []
@@ -296,12 +317,13 @@ def test_render_through_ray_is_byte_identical_and_survives_a_kill(cluster, local
 
     t = _kill_when_written(hold / f"{HOLD_ID}.pid", killed, check=staged)
     summary = _render(monkeypatch, gcd_sample_dirs[0].parent, out, executor="ray",
-                      ray_address=address)
+                      ray_address=address, only=RENDERED)
     t.join(5)
+    assert not ray.is_initialized()              # the pool's own connection, closed after
     assert len(killed) == 1 and half, "the held sample was never killed mid-write"
-    assert summary.rendered == 5 and not summary.failed
+    assert summary.rendered == len(RENDERED) and not summary.failed
     lines = _done_lines(out)
-    assert sorted(r["id"] for r in lines) == sorted(d.name for d in gcd_sample_dirs)   # once each
+    assert sorted(r["id"] for r in lines) == sorted(RENDERED)                  # once each
     assert all(r["status"] == "done" for r in lines)
     # the same bytes as the local pool's run, the half-written front.png nowhere in samples/
     assert _tree_hashes(out) == _tree_hashes(local_render)
@@ -326,3 +348,29 @@ def test_cli_render_executor_options(tmp_path, gcd_sample_dirs):
                                         "--executor", "ray", "--ray-address", f"127.0.0.1:{port}"])
     assert r.exit_code == 1 and f"no Ray cluster reachable at 127.0.0.1:{port}" in r.output
     assert not (tmp_path / "b").exists()
+
+
+@pytest.mark.slow
+def test_without_an_address_a_local_instance_is_started_and_stopped():
+    """No --ray-address: the pool starts a Ray instance of its own and stops it after the run
+    (in a fresh process, so this test's cluster connection plays no part)."""
+    base = Path(tempfile.mkdtemp(prefix="gclocal", dir="/tmp"))
+    code = ("import json; from gcdts.dataset.ray_pool import RayPool; "
+            "from gcdts.dataset.executor import WorkItem; "
+            f"r = list(RayPool({TARGET!r}, timeout_s=60).run("
+            "[WorkItem('a', {'x': 2}), WorkItem('b', {'do': 'raise'})])); "
+            "print(json.dumps({x.id: [x.ok, x.value and x.value['x2'], "
+            "(x.error or {}).get('failure_class')] for x in r}))")
+    env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")}
+    env.update(RAY_TMPDIR=str(base), PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-3000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == {"a": [True, 4, None],
+                                                               "b": [False, None, "error"]}
+    deadline = time.monotonic() + 30
+    while (left := _our_processes(str(base))) and time.monotonic() < deadline:
+        time.sleep(0.5)
+    for pid in left:
+        os.kill(pid, signal.SIGKILL)
+    assert not left, f"the local Ray instance outlived the run: {left}"

@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator
 
-from gcdts.dataset.executor import TaskResult, WorkItem, _rss_mb, error_dict
+from gcdts.dataset.executor import TaskResult, WorkItem, error_dict
 from gcdts.errors import GcdtsError
 
 log = logging.getLogger(__name__)
@@ -81,6 +81,17 @@ def import_ray():
 
 
 # ------------------------------------------------------------------------------ the task (remote)
+
+def _rss_mb() -> float | None:
+    try:
+        with open("/proc/self/status") as fh:
+            for line in fh:
+                if line.startswith("VmRSS:"):
+                    return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
 
 def _item_task(target: str, item_id: str, payload_json: str, log_dir: str | None):
     """Body of the Ray task: yields ``{"started", "pid", "host"}`` then the result line the
@@ -320,10 +331,10 @@ class RayPool:
                                         text, where, fl.attempt + 2, self.retries + 1)
                             submit(fl.item, fl.attempt + 1)
                             continue
+                        etype = "WorkerCrashed" if cls in ("signal", "oom") else type(exc).__name__
+                        tries = f" after {fl.attempt + 1} attempts" if retry else ""
                         yield self._result(fl, False, failure_class=cls, error={
-                            "type": "WorkerCrashed" if cls in ("signal", "oom") else type(exc).__name__,
-                            "message": f"{text}{where}"
-                                       + (f" after {fl.attempt + 1} attempts" if retry else "")})
+                            "type": etype, "message": f"{text}{where}{tries}"})
                         continue
                     if "started" in msg:
                         fl.started = time.monotonic()
@@ -338,16 +349,17 @@ class RayPool:
                 # Hung items, and items that never started.
                 now = time.monotonic()
                 for gen, fl in list(flights.items()):
-                    if fl.started is not None and self.timeout_s and now - fl.started > self.timeout_s:
+                    if (fl.started is not None and self.timeout_s
+                            and now - fl.started > self.timeout_s):
                         del flights[gen]
                         ray.cancel(gen, force=True)
                         log.warning("item %s: no result after %g s: task cancelled, worker %d on "
                                     "%s killed", fl.item.id, self.timeout_s, fl.pid, fl.host)
+                        msg = (f"no result after {self.timeout_s:g} s: worker killed "
+                               f"(pid {fl.pid} on {fl.host})")
                         yield self._result(fl, False, failure_class="timeout",
-                                           seconds=now - fl.started, error={
-                                               "type": "Timeout",
-                                               "message": f"no result after {self.timeout_s:g} s: "
-                                                          f"worker killed (pid {fl.pid} on {fl.host})"})
+                                           seconds=now - fl.started,
+                                           error={"type": "Timeout", "message": msg})
                     elif (fl.started is None and self.startup_timeout_s
                           and now - fl.submitted > self.startup_timeout_s):
                         del flights[gen]

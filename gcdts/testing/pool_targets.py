@@ -38,11 +38,13 @@ def work(payload: dict) -> dict:
     if payload.get("sleep"):
         time.sleep(float(payload["sleep"]))
     x = payload.get("x", 0)
+    print(f"work x={x}", flush=True)
     return {"x2": x * 2, "echo": payload.get("echo"), "nested": {"t": (x, str(x)), "f": x / 3}}
 
 
 def fake_render_task(payload: dict) -> dict:
-    """``gcdts.render.job:worker_task``'s contract with :func:`gcdts.testing.fake_render.fake_render`."""
+    """``gcdts.render.job:worker_task``'s contract, rendered by
+    :func:`gcdts.testing.fake_render.fake_render`."""
     from gcdts.dataset import open_dataset
     from gcdts.render.job import file_hashes, image_stats
     from gcdts.testing.fake_render import fake_render
