@@ -374,3 +374,23 @@ def test_without_an_address_a_local_instance_is_started_and_stopped():
     for pid in left:
         os.kill(pid, signal.SIGKILL)
     assert not left, f"the local Ray instance outlived the run: {left}"
+
+
+@pytest.mark.blender
+@pytest.mark.slow
+def test_cycles_render_through_ray_equals_the_local_one(cluster, gcd_sample_dirs, tmp_path):
+    """``gcdts render --executor ray --ray-address`` with Cycles: the same bytes as locally."""
+    address, _ = cluster
+    sid = gcd_sample_dirs[0].name
+    common = ["--garments", str(gcd_sample_dirs[0].parent), "--resolution", "32", "--threads", "1",
+              "--only", sid]
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    for name, extra in (("local", []), ("ray", ["--executor", "ray", "--ray-address", address])):
+        r = subprocess.run([sys.executable, "-m", "gcdts", "render", *common,
+                            "--out", str(tmp_path / name), *extra], env=env, capture_output=True,
+                           text=True, timeout=600)
+        assert r.returncode == 0, r.stderr[-3000:]
+    assert _tree_hashes(tmp_path / "ray") == _tree_hashes(tmp_path / "local")
+    assert len(_tree_hashes(tmp_path / "ray")) >= 17
+    assert [ln["files"] for ln in _done_lines(tmp_path / "ray")] == \
+        [ln["files"] for ln in _done_lines(tmp_path / "local")]
