@@ -62,7 +62,8 @@ def _rgb(text):
 @click.option("--items-per-worker", type=int, default=20, show_default=True,
               help="Recycle a worker after this many samples.")
 @click.option("--max-worker-mb", type=float, default=4000, show_default=True,
-              help="Recycle a worker whose memory exceeds this.")
+              help="Recycle a worker whose memory exceeds this (with --executor ray: the memory "
+                   "each sample's task declares).")
 @click.option("--timeout", type=float, default=900, show_default=True, help="Seconds per sample.")
 @click.option("--limit", type=int, default=None, help="Render at most this many samples now.")
 @click.option("--only", multiple=True, help="Render only this sample id; repeatable.")
