@@ -11,6 +11,7 @@ from __future__ import annotations
 import json
 import os
 import secrets
+import shutil
 import signal
 import socket
 import subprocess
@@ -84,12 +85,13 @@ def cluster():
     # Ray replaces a loopback --node-ip-address by this machine's own address: the nodes
     # listen there (this machine only; nothing is fetched from anywhere).
     common = ["--block", "--num-cpus", "1", "--disable-usage-stats"]
+    # The nodes run elsewhere than this process (cwd=base): tasks must work in our folder.
     procs = []
     logs = open(base / "ray-start.log", "ab")
     try:
         procs.append(subprocess.Popen(
             [ray_cli, "start", "--head", "--port", str(port), "--temp-dir", str(base / "t"),
-             "--include-dashboard=false", *common], env=env, stdout=logs, stderr=logs,
+             "--include-dashboard=false", *common], env=env, stdout=logs, stderr=logs, cwd=base,
             start_new_session=True))
         address = f"127.0.0.1:{port}"          # the GCS listens on every interface
         deadline = time.monotonic() + 120
@@ -103,7 +105,8 @@ def cluster():
                                        + (base / "ray-start.log").read_text()[-3000:])
                 time.sleep(0.5)
         procs.append(subprocess.Popen([ray_cli, "start", "--address", address, *common],
-                                      env=env, stdout=logs, stderr=logs, start_new_session=True))
+                                      env=env, stdout=logs, stderr=logs, cwd=base,
+                                      start_new_session=True))
         _connect(address)
         deadline = time.monotonic() + 120
         while sum(1 for n in ray.nodes() if n["Alive"]) < 2:
@@ -133,6 +136,8 @@ def cluster():
             except ProcessLookupError:
                 pass
         logs.close()
+        if not left:
+            shutil.rmtree(base, ignore_errors=True)
         assert not left, f"Ray processes of the test cluster outlived `ray stop`: {left}"
 
 
@@ -172,6 +177,7 @@ def test_factory_picks_the_pool_and_names_what_is_wrong(tmp_path):
 def test_same_values_as_the_local_pool_and_resources_declared(cluster, tmp_path):
     _connect(cluster[0])
     items = [WorkItem(f"s{i}", {"x": i, "echo": ["é", {"k": i}], "sleep": 0.2}) for i in range(6)]
+    items.append(WorkItem("cwd", {"do": "cwd"}))          # relative paths: the driver's folder
     local = _by_id(WorkerPool(TARGET, workers=2).run(items))
     pool = RayPool(TARGET, max_rss_mb=200, cpus_per_item=1, log_dir=tmp_path / "logs")
     remote = _by_id(pool.run(items))
@@ -181,6 +187,7 @@ def test_same_values_as_the_local_pool_and_resources_declared(cluster, tmp_path)
         assert json.dumps(remote[i].value, sort_keys=True) == \
             json.dumps(local[i].value, sort_keys=True)
     assert remote["s3"].value["nested"]["t"] == [3, "3"]     # JSON round trip, as locally
+    assert remote["cwd"].value["cwd"] == os.getcwd()
     # one CPU per item on two one-CPU nodes: both nodes' workers took items
     assert len({r.pid for r in remote.values()}) >= 2
     assert all(r.rss_mb and r.rss_mb > 1 for r in remote.values())
@@ -373,6 +380,8 @@ def test_without_an_address_a_local_instance_is_started_and_stopped():
         time.sleep(0.5)
     for pid in left:
         os.kill(pid, signal.SIGKILL)
+    if not left:
+        shutil.rmtree(base, ignore_errors=True)
     assert not left, f"the local Ray instance outlived the run: {left}"
 
 

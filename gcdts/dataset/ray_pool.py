@@ -28,6 +28,8 @@ How it works:
 - results stream back as they finish (``ray.wait``), so the caller writes its manifest lines
   as with the local pool; at most ``workers`` items are in flight (default: twice what the
   cluster's CPUs hold at the start);
+- a task runs in the driver's working folder where its node has that folder (relative paths
+  in payloads mean the same as locally);
 - what a task prints goes to ``log_dir/ray-<host>-<pid>.log`` (``log_dir`` must then be on a
   filesystem the nodes share, as the dataset itself must be);
 - no network beyond the cluster: usage statistics are off and no dashboard is started for a
@@ -93,10 +95,16 @@ def _rss_mb() -> float | None:
     return None
 
 
-def _item_task(target: str, item_id: str, payload_json: str, log_dir: str | None):
+def _item_task(target: str, item_id: str, payload_json: str, log_dir: str | None,
+               cwd: str | None = None):
     """Body of the Ray task: yields ``{"started", "pid", "host"}`` then the result line the
-    local worker would send (``ok``, ``value`` | ``error``, ``seconds``, ``rss_mb``)."""
+    local worker would send (``ok``, ``value`` | ``error``, ``seconds``, ``rss_mb``). Runs in
+    the driver's working folder ``cwd`` where the node has it (relative paths in payloads
+    then mean what they mean to the driver, as in a local worker)."""
     yield json.dumps({"started": time.time(), "pid": os.getpid(), "host": socket.gethostname()})
+    old_cwd = os.getcwd()
+    if cwd and os.path.isdir(cwd):
+        os.chdir(cwd)
     saved = None
     if log_dir:
         try:
@@ -122,6 +130,7 @@ def _item_task(target: str, item_id: str, payload_json: str, log_dir: str | None
     except Exception as exc:       # noqa: BLE001 - any failure of one item is that item's result
         line = json.dumps({"id": item_id, "ok": False, "error": error_dict(exc)})
     finally:
+        os.chdir(old_cwd)
         if saved is not None:
             sys.stdout.flush()
             sys.stderr.flush()
@@ -291,6 +300,7 @@ class RayPool:
         ray, owned = self._connect()
         flights: dict[object, _Flight] = {}
         log_dir = str(Path(self.log_dir).resolve()) if self.log_dir is not None else None
+        cwd = os.getcwd()
         try:
             task = self._remote(ray)
             cap = int(self.workers) if self.workers else 2 * self._capacity(ray)
@@ -298,7 +308,7 @@ class RayPool:
                      len(queue), cap, self.cpus_per_item, self.max_rss_mb)
 
             def submit(item: WorkItem, attempt: int) -> None:
-                gen = task.remote(self.target, item.id, json.dumps(item.payload), log_dir)
+                gen = task.remote(self.target, item.id, json.dumps(item.payload), log_dir, cwd)
                 flights[gen] = _Flight(item, gen, attempt, time.monotonic())
 
             while queue or flights:

@@ -24,6 +24,8 @@ def work(payload: dict) -> dict:
     do = payload.get("do", "ok")
     if do == "raise":
         raise SampleError("broken input", file="/x/y.ply", sample=payload.get("id"))
+    if do == "cwd":
+        return {"cwd": os.getcwd(), "relative": Path("x").resolve().as_posix()}
     if do == "hang":
         time.sleep(float(payload.get("hang_s", 120)))
     if do == "segfault":
