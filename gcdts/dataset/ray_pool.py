@@ -64,9 +64,6 @@ log = logging.getLogger(__name__)
 # Ray must not phone home: set before ray is imported anywhere in this process.
 os.environ.setdefault("RAY_USAGE_STATS_ENABLED", "0")
 
-FAILURE_CLASSES = ("timeout", "oom", "signal", "exit", "error")
-
-
 class ExecutorError(GcdtsError):
     """The execution backend cannot be used (Ray missing, cluster unreachable)."""
 
@@ -207,7 +204,6 @@ class RayPool:
     ray_address: str | None = None
     cpus_per_item: float = 1.0
     retries: int = 2
-    init_timeout_s: float = 120.0
 
     # -------------------------------------------------------------------------------- cluster
     def _connect(self):
