@@ -11,20 +11,19 @@ import click
 from gcdts.render.config import GARMENT_TEXTURES
 
 
-def _rgb(text):
-    if text is None:
-        return None
-    parts = [float(x) for x in text.split(",")]
-    if len(parts) != 3:
-        raise click.BadParameter("expected R,G,B (linear, e.g. 1,1,1)")
-    return parts
-
-
 @click.command("render")
-@click.option("--garments", "garments", multiple=True, required=True,
+@click.option("--garments", "garments", multiple=True,
               type=click.Path(exists=True, file_okay=False),
               help="Folder of GCD-format garment folders (or one such folder); repeatable.")
-@click.option("--out", required=True, type=click.Path(file_okay=False), help="Dataset folder.")
+@click.option("--out", type=click.Path(file_okay=False), help="Dataset folder.")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="run.toml whose [render] table sets the render settings (docs/render.md); "
+                   "options given here override it.")
+@click.option("--like", type=click.Path(exists=True, file_okay=False), metavar="DATASET",
+              help="Render with the settings DATASET records (its dataset.json); options given "
+                   "here override them.")
+@click.option("--print-config", is_flag=True,
+              help="Print the effective settings as a run.toml [render] table and exit.")
 @click.option("--resolution", type=int, default=518, show_default=True, help="Image size N (N×N).")
 @click.option("--quality", type=click.Choice(["fast", "balanced", "blenderproc", "reference"]),
               default="fast", show_default=True, help="Cycles settings preset (docs/render.md).")
@@ -69,7 +68,8 @@ def _rgb(text):
                    "have none).")
 @click.option("--texture-cache", type=click.Path(file_okay=False), default=None,
               help="Where generated fabrics are cached [default: $GCDTS_CACHE or ~/.cache/gcdts].")
-def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, background, textures,
+@click.pass_context
+def render_cmd(ctx, garments, out, config_file, like, print_config, resolution, quality, spp, lighting, camera_rig, background, textures,
                no_builtin_fabrics, user_fabric_prob, body_textures, body_dirs, seed, usd, workers,
                threads, items_per_worker, max_worker_mb, timeout, limit, only, shard, retry_failed,
                force_config, garment_texture, texture_cache):
@@ -81,49 +81,32 @@ def render_cmd(garments, out, resolution, quality, spp, lighting, camera_rig, ba
     samples and finishes interrupted ones; failed samples are retried with --retry-failed. One
     line per failed sample; exit status 1 if any sample failed.
     """
+    from gcdts.cli.runconfig import render_config, render_toml
     from gcdts.dataset import parse_shard
     from gcdts.errors import GcdtsError
     from gcdts.render.batch import render_dataset
-    from gcdts.render.config import QUALITY, RenderConfig
-    from gcdts.render.template import (TemplateError, builtin_templates, find_template,
-                                       load_template)
-    from gcdts.textures.library import scan_user_dir
-    from gcdts.textures.skin import scan_body_maps
+    from gcdts.render.template import TemplateError, load_template
 
     try:
-        paths = [str(find_template(t, "lighting").resolve()) for t in lighting] or \
-            [str(p) for p in builtin_templates("lighting")]
+        config = render_config(ctx, ctx.params, config_file=config_file, like=like)
+        if print_config:
+            click.echo(render_toml(config), nl=False)
+            return
+        if not garments or not out:
+            raise click.UsageError("--garments and --out are required (unless --print-config)")
         bad = []
-        for p in paths:
+        for p in config.lighting:
             try:
                 load_template(p)
             except TemplateError as exc:
                 bad.append(p)
                 click.echo(f"WARN invalid lighting template (samples drawing it will fail): {exc}",
                            err=True)
-        if len(bad) == len(paths):
+        if len(bad) == len(config.lighting):
             raise click.ClickException("no valid lighting template")
-        rig = str(find_template(camera_rig, "camera").resolve())
-        load_template(rig)
-        cycles = dict(QUALITY[quality])
-        if spp is not None:
-            cycles["samples"] = int(spp)
-        user_sets = [t.to_dict() for d in textures for t in scan_user_dir(d)]
-        body_maps: dict[str, list[str]] = {}
-        for d in body_textures:
-            for layout, maps in scan_body_maps(d).items():
-                body_maps.setdefault(layout, []).extend(maps)
-        if no_builtin_fabrics and not user_sets:
+        load_template(config.camera_rig)
+        if not config.builtin_fabrics and not config.user_textures:
             raise click.UsageError("--no-builtin-fabrics needs --textures")
-        config = RenderConfig(resolution=resolution, seed=seed, quality=quality, cycles=cycles,
-                              lighting=paths, camera_rig=rig, builtin_fabrics=not no_builtin_fabrics,
-                              user_textures=user_sets,
-                              user_texture_dirs=[str(Path(d).resolve()) for d in textures],
-                              user_fabric_prob=user_fabric_prob, body_textures=body_maps,
-                              body_texture_dirs=[str(Path(d).resolve()) for d in body_textures],
-                              body_dirs=[str(Path(d).resolve()) for d in body_dirs],
-                              usd=usd, texture_cache=texture_cache or "", background=_rgb(background),
-                              garment_texture=garment_texture)
     except GcdtsError as exc:
         raise click.ClickException(str(exc)) from exc
 
