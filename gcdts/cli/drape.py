@@ -160,15 +160,23 @@ def solver_options(command):
 
 
 @click.command("drape")
-@click.argument("inputs", nargs=-1, required=True, type=click.Path(exists=True))
+@click.argument("inputs", nargs=-1, type=click.Path(exists=True))
 @click.option("--body", default="auto", show_default=True,
               help="Body mesh (.obj, metres, y up) for every garment, or 'auto': each sample's "
                    "own body_sample, else mean_all (mean_all_apart for pants).")
 @click.option("--body-dir", "body_dirs", multiple=True, type=click.Path(file_okay=False),
               help="Folder of body meshes (or a GCD body-shape set) searched by 'auto'; "
                    "repeatable. Also $GCDTS_BODY_DIRS.")
-@click.option("--out", required=True, type=click.Path(file_okay=False),
+@click.option("--out", type=click.Path(file_okay=False),
               help="Output folder: samples/<id>/ GCD-format folders + manifest.jsonl.")
+@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
+              help="run.toml whose [drape] table sets the drape settings (docs/draping.md); "
+                   "options given here override it.")
+@click.option("--like", type=click.Path(exists=True, file_okay=False), metavar="RUN",
+              help="Drape with the settings the drape output folder RUN records; options given "
+                   "here override them.")
+@click.option("--print-config", is_flag=True,
+              help="Print the effective settings as a run.toml [drape] table and exit.")
 @click.option("--spacing", default=1.0, show_default=True, help="Box-mesh edge length, cm.")
 @click.option("--rebuild-boxmesh", is_flag=True,
               help="Triangulate the spec even when a GCD sample folder has its own _boxmesh.ply.")
@@ -183,8 +191,10 @@ def solver_options(command):
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "
                    "(never under samples/).")
 @solver_options
-def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, workers, timeout_s,
-              max_frames, skip_failed, solver_set, recipes, keep_failed, fallback):
+@click.pass_context
+def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out, spacing,
+              rebuild_boxmesh, limit, workers, timeout_s, max_frames, skip_failed, solver_set,
+              recipes, keep_failed, fallback):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
     Newton's cloth solvers on the CPU and write GCD-format sample folders.
 
@@ -192,19 +202,23 @@ def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, wor
     body); one that misses a gate is a failed sample with its reason in manifest.jsonl, and
     nothing is written for it. Reruns skip finished samples. Exits 1 if any garment failed.
     """
+    from gcdts.cli.runconfig import drape_config, drape_toml
     from gcdts.drape.job import find_jobs
     from gcdts.errors import GcdtsError
 
     try:
+        config = drape_config(ctx, ctx.params, config_file=config_file, like=like)
+        if print_config:
+            click.echo(drape_toml(config), nl=False)
+            return
+        if not inputs or not out:
+            raise click.UsageError("INPUTS and --out are required (unless --print-config)")
         jobs = find_jobs(inputs)
     except GcdtsError as exc:
         raise click.ClickException(str(exc))
     if limit is not None:
         jobs = jobs[:limit]
-    solver = solver_overrides(solver_set, max_frames)
-    base = {"out": str(out), "body": body, "body_dirs": list(body_dirs), "spacing": spacing,
-            "use_sample_boxmesh": not rebuild_boxmesh, "solver": solver,
-            "keep_failed": keep_failed, "fallback": fallback, "recipes": recipes}
+    base = {"out": str(out), **config.to_dict()}
     payloads = [(j.id, {**j.to_payload(), **base}) for j in jobs]
     done, failed, skipped = run_jobs(payloads, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="drape", skip_failed=skip_failed,

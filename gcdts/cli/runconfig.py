@@ -608,7 +608,8 @@ def drape_config(ctx, params: dict, *, config_file=None, like=None) -> DrapeConf
 def drape_toml(config: DrapeConfig) -> str:
     from gcdts.drape.newton_solver import NewtonConfig
     defaults = to_table(NewtonConfig())
-    return dumps({"drape": to_table(config)}, comments={"drape.solver": [
-        "Precedence: command-line options > this file > defaults (docs/draping.md).",
+    return dumps({"drape": to_table(config)}, comments={"drape": [
+        "Precedence: command-line options > this file > defaults (docs/draping.md)."],
+        "drape.solver": [
         "Any NewtonConfig field may be set here (a recipe's own settings win); defaults:",
         *(f"{k} = {_scalar(v)}" for k, v in defaults.items())]})
