@@ -342,8 +342,7 @@ RENDER_DERIVED = {
     "body_textures": "body_textures is scanned from body_texture_dirs; set that instead",
 }
 # A layer that sets the key resets what lower layers derived from it.
-RENDER_RESETS = {"quality": ["cycles"], "user_texture_dirs": ["user_textures"],
-                 "body_texture_dirs": ["body_textures"]}
+RENDER_RESETS = {"user_texture_dirs": ["user_textures"], "body_texture_dirs": ["body_textures"]}
 # Keys holding folders/files; relative ones are taken from the layer's base folder.
 RENDER_DIRS = ("user_texture_dirs", "body_texture_dirs", "body_dirs")
 
@@ -411,7 +410,7 @@ def render_recorded_table(dataset) -> tuple[dict, dict, Path]:
     """The render settings a dataset records, checked as a complete RenderConfig → (table,
     recorded templates, dataset.json path)."""
     from gcdts.render.batch import ADDED_DEFAULTS
-    from gcdts.render.config import RenderConfig
+    from gcdts.render.config import QUALITY, RenderConfig
     rec, path = recorded_config(dataset, "render")
     settings = rec.get("settings") if isinstance(rec, dict) else None
     if not isinstance(settings, dict):
@@ -422,10 +421,13 @@ def render_recorded_table(dataset) -> tuple[dict, dict, Path]:
     settings = {**{k: v for k, v in ADDED_DEFAULTS.items() if k not in settings}, **settings}
     try:
         table = check_table(RenderConfig, settings, file=path, where="config.render.settings",
-                            partial=False, choices=_render_choices())
+                            partial=False, choices=_render_choices(), shapes=_render_shapes())
     except ConfigError as exc:
         raise DatasetError(f"{exc.message} (recorded by another gcdts version?)", file=path,
                            location=exc.location) from None
+    # Kept as what differs from the preset, so a --quality given with --like works as it does
+    # alone (the preset, with the recorded changes to it).
+    table["cycles"] = _changed(QUALITY[table["quality"]], table["cycles"])
     return table, rec.get("templates", {}), path
 
 

@@ -56,20 +56,20 @@ class RenderConfig:
     cycles: dict = field(default_factory=lambda: dict(QUALITY["fast"]))
     filter_width: float = 1.5
     view_transform: str = "Standard"
-    background: list | None = None                         # overrides the templates' background
-    lighting: list = field(default_factory=list)          # template file paths
+    background: list[float] | None = None                  # overrides the templates' background
+    lighting: list[str] = field(default_factory=list)     # template file paths
     camera_rig: str = ""                                   # template file path
     fabric_variants: int = 12                              # built-in variants per kind
     fabric_size: int = 512
     builtin_fabrics: bool = True
-    user_textures: list = field(default_factory=list)      # TextureSet dicts (scanned once)
-    user_texture_dirs: list = field(default_factory=list)
+    user_textures: list[dict] = field(default_factory=list)  # TextureSet dicts (scanned once)
+    user_texture_dirs: list[str] = field(default_factory=list)
     user_fabric_prob: float = 0.5                          # when both are available
     body_textures: dict = field(default_factory=dict)      # {layout: [*_ALB paths]}
-    body_texture_dirs: list = field(default_factory=list)
+    body_texture_dirs: list[str] = field(default_factory=list)
     user_body_prob: float = 1.0                            # when a map fits the layout
     body_map_size: int = 1024
-    body_dirs: list = field(default_factory=list)
+    body_dirs: list[str] = field(default_factory=list)
     usd: bool = False
     texture_cache: str = ""
     garment_texture: str = "tileable"                      # GARMENT_TEXTURES
