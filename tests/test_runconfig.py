@@ -374,6 +374,30 @@ def test_like_refuses_datasets_without_a_usable_record(monkeypatch, tmp_path, ga
     assert res.exit_code != 0 and "shadow_catcher" in res.output and "another gcdts" in res.output
 
 
+def test_like_finds_a_moved_builtin_template_by_its_content(monkeypatch, tmp_path, garments):
+    """A dataset rendered from another clone records template paths that do not exist here:
+    --like takes the template of the same name when it holds the recorded content."""
+    monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
+    first = tmp_path / "first"
+    _mock_render(garments, first, ["--resolution", "16", "--lighting", "studio"])
+    studio = str(find_template("studio", "lighting").resolve())
+    info = json.loads((first / "dataset.json").read_text())
+    rec = info["config"]["render"]
+    moved = "/elsewhere/clone/render_templates/studio.toml"
+    assert rec["settings"]["lighting"] == [studio]
+    rec["settings"]["lighting"] = [moved]
+    rec["templates"][moved] = {**rec["templates"].pop(studio), "path": moved}
+    (first / "dataset.json").write_text(json.dumps(info))
+    res = CliRunner().invoke(render_cmd, ["--like", str(first), "--print-config"])
+    assert res.exit_code == 0, res.output
+    assert tomllib.loads(res.output)["render"]["lighting"] == [studio]
+    # not when the content differs: then the moved template is an error naming it
+    rec["templates"][moved]["data"]["name"] = "studio (edited)"
+    (first / "dataset.json").write_text(json.dumps(info))
+    res = CliRunner().invoke(render_cmd, ["--like", str(first), "--print-config"])
+    assert res.exit_code != 0 and moved in res.output and "not the one" in res.output
+
+
 def test_like_refuses_a_template_changed_since(monkeypatch, tmp_path, garments):
     monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
     light = tmp_path / "mylight.toml"

@@ -472,16 +472,45 @@ def render_config(ctx, params: dict, *, config_file=None, like=None):
     elif like:
         base, templates, like_file = render_recorded_table(like)
     cli = _render_paths(options_table(ctx, params, RENDER_OPTIONS), None)
-    config = build_render_config(merge(base, cli, RENDER_RESETS))
     if templates is not None:
-        from gcdts.render.batch import config_record
-        now = config_record(config)["templates"]
-        for p in sorted(set(now) & set(templates)):
-            if now[p] != templates[p]:
-                raise ConfigError(f"template {p} is not the one {like_file} records (changed or "
-                                  "missing since that dataset was rendered); --like replays only "
-                                  "the same settings", file=p)
-    return config
+        # Recorded template files that moved (another clone or machine): the template of the
+        # same file name in the template folders, when it holds what the dataset records.
+        if "lighting" not in cli:
+            base["lighting"] = [_relocate(p, templates, like_file) for p in base["lighting"]]
+        if "camera_rig" not in cli:
+            base["camera_rig"] = _relocate(base["camera_rig"], templates, like_file)
+    return build_render_config(merge(base, cli, RENDER_RESETS))
+
+
+def _template_content(path) -> dict | None:
+    from gcdts.render.template import TemplateError, load_template
+    try:
+        return {k: v for k, v in load_template(path).to_config().items() if k != "path"}
+    except TemplateError:
+        return None
+
+
+def _relocate(path: str, recorded: dict, like_file: Path) -> str:
+    """``path``, or the template of the same file name in the template folders, whichever holds
+    the content ``recorded`` (dataset.json's ``templates``) has for it; ConfigError if neither."""
+    from gcdts.render.template import template_dirs
+    want = recorded.get(path)
+    if want is None:
+        raise ConfigError(f"records no content for template {path}; --like cannot check it is "
+                          "the same", file=like_file)
+    if "error" in want:
+        return path                # invalid when recorded: its samples failed, and will again
+    want = {k: v for k, v in want.items() if k != "path"}
+    if _template_content(path) == want:
+        return path
+    for d in template_dirs():
+        cand = d / Path(path).name
+        if cand.is_file() and _template_content(cand) == want:
+            return str(cand.resolve())
+    raise ConfigError(f"template {path} is not the one {like_file} records (changed or missing "
+                      "since that dataset was rendered, and no template of that name in "
+                      f"{', '.join(map(str, template_dirs()))} holds it); --like replays only the "
+                      "same settings", file=path)
 
 
 def _changed(base: dict, new: dict) -> dict:
