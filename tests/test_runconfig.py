@@ -1,5 +1,6 @@
 """``--config run.toml``, ``--like DATASET`` and ``--print-config`` for ``gcdts render`` and
-``gcdts drape`` (gcdts/cli/runconfig.py): TOML ↔ config dataclasses, precedence, errors, replay."""
+``gcdts drape`` (gcdts/cli/runconfig.py): TOML ↔ config dataclasses, precedence, errors,
+replay."""
 
 from __future__ import annotations
 
@@ -214,7 +215,8 @@ samples = 99
 # ----------------------------------------------------------------------------- render: errors
 
 @pytest.mark.parametrize("body, key, words", [
-    ("[render]\nresolutoin = 64\n", "render.resolutoin", ["unknown key", "did you mean 'resolution'"]),
+    ("[render]\nresolutoin = 64\n", "render.resolutoin",
+     ["unknown key", "did you mean 'resolution'"]),
     ("[render]\nresolution = \"big\"\n", "render.resolution", ["expected an integer", "'big'"]),
     ("[render]\nusd = 1\n", "render.usd", ["expected a boolean"]),
     ("[render]\nuser_fabric_prob = \"x\"\n", "render.user_fabric_prob", ["expected a number"]),
@@ -222,7 +224,8 @@ samples = 99
     ("[render]\nbody_dirs = [1]\n", "render.body_dirs[0]", ["expected a string"]),
     ("[render]\ncycles = 5\n", "render.cycles", ["expected a table"]),
     ("[render.cycles]\nsampels = 5\n", "render.cycles.sampels", ["did you mean 'samples'"]),
-    ("[render.cycles.bounces]\nmax = \"x\"\n", "render.cycles.bounces.max", ["expected an integer"]),
+    ("[render.cycles.bounces]\nmax = \"x\"\n", "render.cycles.bounces.max",
+     ["expected an integer"]),
     ("[render.cycles.bounces]\nmaximum = 3\n", "render.cycles.bounces.maximum", ["unknown key"]),
     ("[render]\nquality = \"ultra\"\n", "render.quality", ["not one of", "balanced"]),
     ("[render]\ngarment_texture = \"pbr\"\n", "render.garment_texture", ["not one of"]),
@@ -326,7 +329,8 @@ def test_like_replays_the_recorded_config_byte_for_byte(monkeypatch, tmp_path, g
     first, replay, other = tmp_path / "first", tmp_path / "replay", tmp_path / "other"
     _mock_render(garments, first, ["--config", str(run)])
     _mock_render(garments, replay, ["--like", str(first)])
-    rec = lambda root: json.loads((root / "dataset.json").read_text())["config"]["render"]  # noqa: E731
+    def rec(root):
+        return json.loads((root / "dataset.json").read_text())["config"]["render"]
     assert rec(replay) == rec(first)
     assert rec(first)["settings"]["resolution"] == 24 and rec(first)["settings"]["seed"] == 11
     h = _hashes(first)
@@ -347,7 +351,8 @@ def test_like_refuses_datasets_without_a_usable_record(monkeypatch, tmp_path, ga
                                                         gcd_sample_dirs):
     from gcdts.dataset import open_dataset
     from gcdts.testing.fake_render import fake_rendered_dataset
-    like = lambda ds: CliRunner().invoke(render_cmd, ["--like", str(ds), "--print-config"])  # noqa: E731
+    def like(ds):
+        return CliRunner().invoke(render_cmd, ["--like", str(ds), "--print-config"])
 
     empty = tmp_path / "empty"
     empty.mkdir()
@@ -429,9 +434,9 @@ def test_every_drape_option_maps_to_a_config_key():
 
 def test_drape_config_file_equals_the_same_options(tmp_path):
     (tmp_path / "bodies").mkdir()
-    args = ["--body-dir", str((tmp_path / "bodies").resolve()), "--spacing", "2.0", "--rebuild-boxmesh",
-            "--keep-failed", "--no-fallback", "--recipes", "staged,snap", "--max-frames", "90",
-            "--solver-set", "damping=0.1", "--solver-set", "settle_rule=gcd",
+    args = ["--body-dir", str((tmp_path / "bodies").resolve()), "--spacing", "2.0",
+            "--rebuild-boxmesh", "--keep-failed", "--no-fallback", "--recipes", "staged,snap",
+            "--max-frames", "90", "--solver-set", "damping=0.1", "--solver-set", "settle_rule=gcd",
             "--solver-set", "floor=true"]
     from_cli = _drape_toml(args)
     run = _write(tmp_path / "run.toml", """
