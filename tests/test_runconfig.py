@@ -501,3 +501,45 @@ def test_drape_like_replays_a_run_and_refuses_others(tmp_path):
     open_dataset(none, create=True, config={"resolution": 1}, stage="render")
     res = CliRunner().invoke(drape_cmd, ["--like", str(none), "--print-config"])
     assert res.exit_code != 0 and "records no drape config" in res.output
+
+
+# ----------------------------------------------------------------------------- generic mapping
+
+@dataclasses.dataclass
+class _Camera:
+    fov_deg: float = 30.0
+    jitter: tuple[float, float] = (0.0, 1.0)
+
+
+@dataclasses.dataclass
+class _Job:
+    name: str = "a"
+    sizes: tuple[int, ...] = (1, 2)
+    scale: float | None = None
+    camera: _Camera = dataclasses.field(default_factory=_Camera)
+
+
+def test_generic_mapping_nested_dataclasses_tuples_and_optionals(tmp_path):
+    from gcdts.cli.runconfig import check_table, dumps, from_table, to_table
+    from gcdts.errors import ConfigError
+    job = _Job(name="b", sizes=(3, 4, 5), scale=2.0, camera=_Camera(fov_deg=40, jitter=(1, 2)))
+    text = dumps({"job": to_table(job)})
+    assert "[job.camera]" in text
+    table = check_table(_Job, tomllib.loads(text)["job"], file="x.toml", where="job")
+    assert from_table(_Job, table) == job                      # floats widened, tuples kept
+    partial = check_table(_Job, {"camera": {"fov_deg": 50}}, file="x.toml", where="job")
+    assert from_table(_Job, partial) == _Job(camera=_Camera(fov_deg=50.0))
+    # None is left out of the TOML and reads back as the default
+    assert "scale" not in dumps({"job": to_table(_Job())})
+    for bad, where, words in [({"camera": {"fov": 1}}, "job.camera.fov", "did you mean 'fov_deg'"),
+                              ({"camera": {"jitter": [1, 2, 3]}}, "job.camera.jitter",
+                               "an array of 2 values"),
+                              ({"sizes": [1, "2"]}, "job.sizes[1]", "expected an integer"),
+                              ({"camera": 3}, "job.camera", "a table of _Camera fields"),
+                              ({"scale": True}, "job.scale", "expected a number")]:
+        with pytest.raises(ConfigError) as err:
+            check_table(_Job, bad, file="x.toml", where="job")
+        assert str(err.value).startswith(f"x.toml: {where}: ") and words in str(err.value), \
+            str(err.value)
+    with pytest.raises(ConfigError, match="missing key"):
+        check_table(_Job, {"name": "a"}, file="x.toml", where="job", partial=False)

@@ -102,11 +102,10 @@ def _check_value(value, kind, *, where: str, file, choices=None, shape=None):
         args = [a for a in typing.get_args(kind) if a is not type(None)]
         if value is None:
             return None
-        if len(args) == 1:
-            return _check_value(value, args[0], where=where, file=file, choices=choices,
-                                shape=shape)
-        kind = args[0]
-        origin = typing.get_origin(kind)
+        if len(args) != 1:                                       # pragma: no cover
+            raise TypeError(f"{where}: no TOML mapping for the union {kind!r}")
+        return _check_value(value, args[0], where=where, file=file, choices=choices,
+                            shape=shape)
     if dataclasses.is_dataclass(kind):
         if not isinstance(value, dict):
             bad(f"a table of {kind.__name__} fields")
@@ -131,13 +130,17 @@ def _check_value(value, kind, *, where: str, file, choices=None, shape=None):
         if not isinstance(value, (list, tuple)):
             bad("an array")
         args = typing.get_args(kind)
-        item = args[0] if args else None
-        if item is not None and item is not Ellipsis:
-            out = [_check_value(v, item, where=f"{where}[{i}]", file=file, choices=choices)
-                   for i, v in enumerate(value)]
-            choices = None        # already checked per item
-        else:
-            out = list(value)
+        if len(args) == 2 and args[1] is Ellipsis:
+            args = args[:1]                                       # tuple[X, ...]
+        elif (origin or kind) is tuple and len(args) > 1 and len(value) != len(args):
+            bad(f"an array of {len(args)} values")
+        items = args if len(args) > 1 else args * len(value)
+        out = [_check_value(v, t, where=f"{where}[{i}]", file=file, choices=choices)
+               for i, (v, t) in enumerate(zip(value, items))] if args else list(value)
+        if args:
+            choices = None                                        # checked per item
+        if (origin or kind) is tuple:
+            out = tuple(out)
     elif kind is dict or origin is dict:
         if not isinstance(value, dict):
             bad("a table")
@@ -196,6 +199,20 @@ def check_table(cls, table: dict, *, file, where: str, partial: bool = True,
         if missing:
             raise ConfigError(f"missing key(s) {', '.join(missing)}", file=file, location=where)
     return out
+
+
+def from_table(cls, table: dict):
+    """A checked table → an instance of dataclass ``cls``, nested dataclass fields built from
+    their sub-tables; missing keys take the defaults."""
+    hints = _hints(cls)
+    kwargs = {}
+    for key, value in table.items():
+        kind = hints[key]
+        if typing.get_origin(kind) in (typing.Union, types.UnionType):
+            kind = next(a for a in typing.get_args(kind) if a is not type(None))
+        kwargs[key] = from_table(kind, value) if dataclasses.is_dataclass(kind) and \
+            isinstance(value, dict) else value
+    return cls(**kwargs)
 
 
 def to_table(obj) -> dict:
@@ -456,7 +473,7 @@ def build_render_config(table: dict, *, file=None):
             for layout, found in scan_body_maps(d).items():
                 maps.setdefault(layout, []).extend(found)
         t["body_textures"] = maps
-    return RenderConfig(**t)
+    return from_table(RenderConfig, t)
 
 
 def render_config(ctx, params: dict, *, config_file=None, like=None):
@@ -633,7 +650,7 @@ def drape_config(ctx, params: dict, *, config_file=None, like=None) -> DrapeConf
     cli = options_table(ctx, params, DRAPE_OPTIONS)
     if cli.get("solver", {}).get("max_frames") == 0:
         cli["solver"].pop("max_frames")             # --max-frames 0: the default, as before
-    return DrapeConfig(**merge(base, cli))
+    return from_table(DrapeConfig, merge(base, cli))
 
 
 def drape_toml(config: DrapeConfig) -> str:
