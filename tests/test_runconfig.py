@@ -308,7 +308,7 @@ def _hashes(root: Path) -> dict:
             for p in sorted((root / "samples").rglob("*")) if p.is_file()}
 
 
-def _mock_render(garments: Path, out: Path, args) -> None:
+def _render(garments: Path, out: Path, args) -> None:
     res = CliRunner().invoke(render_cmd, ["--garments", str(garments), "--out", str(out), *args])
     assert res.exit_code == 0, res.output
 
@@ -327,8 +327,8 @@ def test_like_replays_the_recorded_config_byte_for_byte(monkeypatch, tmp_path, g
     run = _write(tmp_path / "run.toml", "[render]\nresolution = 24\nseed = 11\n"
                                         "lighting = [\"studio\"]\n[render.cycles]\nsamples = 3\n")
     first, replay, other = tmp_path / "first", tmp_path / "replay", tmp_path / "other"
-    _mock_render(garments, first, ["--config", str(run)])
-    _mock_render(garments, replay, ["--like", str(first)])
+    _render(garments, first, ["--config", str(run)])
+    _render(garments, replay, ["--like", str(first)])
     def rec(root):
         return json.loads((root / "dataset.json").read_text())["config"]["render"]
     assert rec(replay) == rec(first)
@@ -336,7 +336,7 @@ def test_like_replays_the_recorded_config_byte_for_byte(monkeypatch, tmp_path, g
     h = _hashes(first)
     assert len(h) == 2 * 17 and _hashes(replay) == h                # every file, byte-identical
     # the comparison has teeth: an option over --like changes the config and the bytes
-    _mock_render(garments, other, ["--like", str(first), "--seed", "12"])
+    _render(garments, other, ["--like", str(first), "--seed", "12"])
     assert rec(other)["settings"]["seed"] == 12
     assert rec(other)["settings"]["resolution"] == 24               # the rest still replayed
     assert _hashes(other) != h
@@ -371,7 +371,7 @@ def test_like_refuses_datasets_without_a_usable_record(monkeypatch, tmp_path, ga
 
     monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
     good = tmp_path / "good"
-    _mock_render(garments, good, ["--resolution", "16", "--lighting", "studio"])
+    _render(garments, good, ["--resolution", "16", "--lighting", "studio"])
     info = json.loads((good / "dataset.json").read_text())
     info["config"]["render"]["settings"]["shadow_catcher"] = True
     (good / "dataset.json").write_text(json.dumps(info))
@@ -384,7 +384,7 @@ def test_like_finds_a_moved_builtin_template_by_its_content(monkeypatch, tmp_pat
     --like takes the template of the same name when it holds the recorded content."""
     monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
     first = tmp_path / "first"
-    _mock_render(garments, first, ["--resolution", "16", "--lighting", "studio"])
+    _render(garments, first, ["--resolution", "16", "--lighting", "studio"])
     studio = str(find_template("studio", "lighting").resolve())
     info = json.loads((first / "dataset.json").read_text())
     rec = info["config"]["render"]
@@ -408,7 +408,7 @@ def test_like_refuses_a_template_changed_since(monkeypatch, tmp_path, garments):
     light = tmp_path / "mylight.toml"
     shutil.copyfile(find_template("studio", "lighting"), light)
     first = tmp_path / "first"
-    _mock_render(garments, first, ["--resolution", "16", "--lighting", str(light)])
+    _render(garments, first, ["--resolution", "16", "--lighting", str(light)])
     assert CliRunner().invoke(render_cmd, ["--like", str(first), "--print-config"]).exit_code == 0
     light.write_text(light.read_text().replace("studio", "studio2", 1) + "\n# edited\n")
     res = CliRunner().invoke(render_cmd, ["--like", str(first), "--print-config"])
@@ -543,3 +543,19 @@ def test_generic_mapping_nested_dataclasses_tuples_and_optionals(tmp_path):
             str(err.value)
     with pytest.raises(ConfigError, match="missing key"):
         check_table(_Job, {"name": "a"}, file="x.toml", where="job", partial=False)
+
+
+@pytest.mark.blender
+def test_like_replays_a_blender_render_byte_for_byte(tmp_path, gcd_sample_dirs):
+    """The real renderer: one GCD sample at 32², 1 sample per pixel (about 15 s in all)."""
+    g = tmp_path / "g"
+    g.mkdir()
+    src = next(d for d in gcd_sample_dirs if d.name == "rand_0YN1FIW5GU")
+    (g / src.name).symlink_to(src)
+    cache = ["--texture-cache", str(tmp_path / "cache")]
+    first, replay, other = tmp_path / "first", tmp_path / "replay", tmp_path / "other"
+    _render(g, first, ["--resolution", "32", "--spp", "1", "--lighting", "studio", *cache])
+    _render(g, replay, ["--like", str(first)])
+    assert len(_hashes(first)) == 17 and _hashes(replay) == _hashes(first)
+    _render(g, other, ["--like", str(first), "--seed", "1"])
+    assert _hashes(other) != _hashes(first)
