@@ -559,3 +559,13 @@ def test_like_replays_a_blender_render_byte_for_byte(tmp_path, gcd_sample_dirs):
     assert len(_hashes(first)) == 17 and _hashes(replay) == _hashes(first)
     _render(g, other, ["--like", str(first), "--seed", "1"])
     assert _hashes(other) != _hashes(first)
+
+
+def test_no_builtin_fabrics_without_a_fabric_set_is_a_usage_error(tmp_path):
+    g = tmp_path / "g"
+    g.mkdir()
+    run = _write(tmp_path / "run.toml", "[render]\nbuiltin_fabrics = false\n")
+    for args in (["--no-builtin-fabrics"], ["--config", str(run)]):
+        res = CliRunner().invoke(render_cmd, ["--garments", str(g), "--out", str(tmp_path / "d"),
+                                              *args])
+        assert res.exit_code == 2 and "needs --textures (user_texture_dirs)" in res.output

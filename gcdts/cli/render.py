@@ -68,10 +68,11 @@ from gcdts.render.config import GARMENT_TEXTURES
 @click.option("--texture-cache", type=click.Path(file_okay=False), default=None,
               help="Where generated fabrics are cached [default: $GCDTS_CACHE or ~/.cache/gcdts].")
 @click.pass_context
-def render_cmd(ctx, garments, out, config_file, like, print_config, resolution, quality, spp, lighting, camera_rig, background, textures,
-               no_builtin_fabrics, user_fabric_prob, body_textures, body_dirs, seed, usd, workers,
-               threads, items_per_worker, max_worker_mb, timeout, limit, only, shard, retry_failed,
-               force_config, garment_texture, texture_cache):
+def render_cmd(ctx, garments, out, config_file, like, print_config, resolution, quality, spp,
+               lighting, camera_rig, background, textures, no_builtin_fabrics, user_fabric_prob,
+               body_textures, body_dirs, seed, usd, workers, threads, items_per_worker,
+               max_worker_mb, timeout, limit, only, shard, retry_failed, force_config,
+               garment_texture, texture_cache):
     """Render draped garments on their bodies: four jittered views per sample with Cycles.
 
     Writes DATASET/samples/<garment folder name>/ (RGB views, 16-bit panel index maps, depth
@@ -105,7 +106,8 @@ def render_cmd(ctx, garments, out, config_file, like, print_config, resolution, 
             raise click.ClickException("no valid lighting template")
         load_template(config.camera_rig)
         if not config.builtin_fabrics and not config.user_textures:
-            raise click.UsageError("--no-builtin-fabrics needs --textures")
+            raise click.UsageError("--no-builtin-fabrics (builtin_fabrics = false) needs "
+                                   "--textures (user_texture_dirs) holding a fabric set")
     except GcdtsError as exc:
         raise click.ClickException(str(exc)) from exc
 
