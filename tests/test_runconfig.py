@@ -569,3 +569,20 @@ def test_no_builtin_fabrics_without_a_fabric_set_is_a_usage_error(tmp_path):
         res = CliRunner().invoke(render_cmd, ["--garments", str(g), "--out", str(tmp_path / "d"),
                                               *args])
         assert res.exit_code == 2 and "needs --textures (user_texture_dirs)" in res.output
+
+
+def test_drape_records_what_like_replays(tmp_path):
+    """A real `gcdts drape` run (--limit 0: it records its config, drapes nothing) records the
+    DrapeConfig it ran with; --like reads it back to the same settings."""
+    from conftest import EXAMPLES
+    spec = EXAMPLES / "skirt_2panel_specification.json"
+    args = ["--spacing", "2.0", "--recipes", "staged", "--solver-set", "friction=0.2",
+            "--keep-failed"]
+    run = tmp_path / "run"
+    res = CliRunner().invoke(drape_cmd, [str(spec), "--out", str(run), "--limit", "0", *args])
+    assert res.exit_code == 0, res.output
+    recorded = json.loads((run / "dataset.json").read_text())["config"]["drape"]
+    assert recorded == _drape_toml(args) == {**DrapeConfig().to_dict(), "spacing": 2.0,
+                                             "recipes": ["staged"], "solver": {"friction": 0.2},
+                                             "keep_failed": True}
+    assert _drape_toml(["--like", str(run)]) == recorded
