@@ -266,7 +266,7 @@ def test_print_config_needs_no_inputs_and_others_do(tmp_path):
 class _InProcessPool:
     """Stands in for the WorkerPool in render_dataset: runs the mock renderer in this process."""
 
-    def __init__(self, target, **kw):
+    def __init__(self, *args, **kw):
         pass
 
     def run(self, items):
@@ -323,7 +323,7 @@ def garments(tmp_path, gcd_sample_dirs) -> Path:
 
 
 def test_like_replays_the_recorded_config_byte_for_byte(monkeypatch, tmp_path, garments):
-    monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
+    monkeypatch.setattr("gcdts.render.batch.make_pool", _InProcessPool)
     run = _write(tmp_path / "run.toml", "[render]\nresolution = 24\nseed = 11\n"
                                         "lighting = [\"studio\"]\n[render.cycles]\nsamples = 3\n")
     first, replay, other = tmp_path / "first", tmp_path / "replay", tmp_path / "other"
@@ -369,7 +369,7 @@ def test_like_refuses_datasets_without_a_usable_record(monkeypatch, tmp_path, ga
     res = like(fake)                                     # {"renderer": "fake", ...}: other format
     assert res.exit_code != 0 and "older or other format" in res.output
 
-    monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
+    monkeypatch.setattr("gcdts.render.batch.make_pool", _InProcessPool)
     good = tmp_path / "good"
     _render(garments, good, ["--resolution", "16", "--lighting", "studio"])
     info = json.loads((good / "dataset.json").read_text())
@@ -382,7 +382,7 @@ def test_like_refuses_datasets_without_a_usable_record(monkeypatch, tmp_path, ga
 def test_like_finds_a_moved_builtin_template_by_its_content(monkeypatch, tmp_path, garments):
     """A dataset rendered from another clone records template paths that do not exist here:
     --like takes the template of the same name when it holds the recorded content."""
-    monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
+    monkeypatch.setattr("gcdts.render.batch.make_pool", _InProcessPool)
     first = tmp_path / "first"
     _render(garments, first, ["--resolution", "16", "--lighting", "studio"])
     studio = str(find_template("studio", "lighting").resolve())
@@ -404,7 +404,7 @@ def test_like_finds_a_moved_builtin_template_by_its_content(monkeypatch, tmp_pat
 
 
 def test_like_refuses_a_template_changed_since(monkeypatch, tmp_path, garments):
-    monkeypatch.setattr("gcdts.render.batch.WorkerPool", _InProcessPool)
+    monkeypatch.setattr("gcdts.render.batch.make_pool", _InProcessPool)
     light = tmp_path / "mylight.toml"
     shutil.copyfile(find_template("studio", "lighting"), light)
     first = tmp_path / "first"
