@@ -22,7 +22,7 @@ from gcdts.annotate.garment import read_gcd_folder, read_rendered_sample
 from gcdts.annotate.store import annotation_is_current, write_annotation
 from gcdts.annotate.views import DEPTH_TOL_M, has_views, read_views, view_files
 from gcdts.dataset.locks import error_record
-from gcdts.dataset.store import check_sample_id, derive_seed, open_dataset
+from gcdts.dataset.store import check_sample_id, derive_seed, open_dataset, select_shard
 from gcdts.errors import GcdtsError
 
 STAGE = "annotate"
@@ -191,10 +191,12 @@ def _run(fn, root: Path, items: list[str], settings: Settings, workers: int, on_
 
 
 def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, settings: Settings,
-                      workers: int = 1, on_result=lambda rec: None) -> Summary:
-    """Annotate every GCD-format folder under ``garments`` into the dataset ``out`` (created
-    if needed; ``dataset.json`` records the settings under ``config.annotate``)."""
-    folders = find_garment_folders(garments)
+                      workers: int = 1, on_result=lambda rec: None,
+                      shard: tuple[int, int] | None = None) -> Summary:
+    """Annotate every GCD-format folder under ``garments`` (of ``shard`` i/N: ids = folder
+    names) into the dataset ``out`` (created if needed; ``dataset.json`` records the settings
+    under ``config.annotate``)."""
+    folders = select_shard(find_garment_folders(garments), shard, key=lambda f: f.name)
     ds = open_dataset(out, create=True, config=settings.config(), stage=STAGE)
     # Sample ids are folder names: a second folder of the same name (e.g. default_body/ and
     # random_body/ copies) would overwrite the first, so it fails instead.
@@ -217,11 +219,13 @@ def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, setti
 
 
 def annotate_dataset(root: str | os.PathLike, settings: Settings, workers: int = 1,
-                     on_result=lambda rec: None) -> tuple[Summary, list[str]]:
-    """Annotate every rendered sample (one holding ``garment.ply``) of dataset ``root`` in
-    place. Returns the summary and the ids of samples left alone because they are not rendered."""
+                     on_result=lambda rec: None,
+                     shard: tuple[int, int] | None = None) -> tuple[Summary, list[str]]:
+    """Annotate every rendered sample (one holding ``garment.ply``; of ``shard`` i/N only
+    when given) of dataset ``root`` in place. Returns the summary and the ids of samples left
+    alone because they are not rendered."""
     ds = open_dataset(root, config=settings.config(), stage=STAGE)
-    ids = ds.sample_ids()
+    ids = select_shard(ds.sample_ids(), shard)
     rendered = [i for i in ids if (ds.sample_dir(i) / "garment.ply").is_file()]
     other = [i for i in ids if i not in set(rendered)]
     return _run(annotate_rendered, Path(root), rendered, settings, workers, on_result), other

@@ -6,6 +6,8 @@ import sys
 
 import click
 
+from gcdts.cli.options import shard_option
+
 
 def _dataset_seed(root) -> int | None:
     from gcdts.dataset.store import read_dataset_json
@@ -29,7 +31,8 @@ def _dataset_seed(root) -> int | None:
 @click.option("--depth-tol", type=float, default=None,
               help="Visibility: a curve point is visible up to this many metres behind the "
                    "depth map [default: 0.01].")
-def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol):
+@shard_option("annotate")
+def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol, shard):
     """Write annotation.npz / annotation.json: 3D patches and curves linked to the 2D panels.
 
     \b
@@ -75,11 +78,13 @@ def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol):
         if garments is not None:
             from gcdts.annotate.batch import find_garment_folders
             if bar:
-                bar.total = len(find_garment_folders(garments))
-            summary = annotate_garments(garments, out, settings, workers, on_result)
+                from gcdts.dataset import select_shard
+                bar.total = len(select_shard(find_garment_folders(garments), shard,
+                                             key=lambda f: f.name))
+            summary = annotate_garments(garments, out, settings, workers, on_result, shard=shard)
             other = []
         else:
-            summary, other = annotate_dataset(dataset, settings, workers, on_result)
+            summary, other = annotate_dataset(dataset, settings, workers, on_result, shard=shard)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)

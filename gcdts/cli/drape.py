@@ -7,6 +7,8 @@ import time
 
 import click
 
+from gcdts.cli.options import shard_option
+
 
 def run_jobs(jobs, payload_base: dict, out, *, workers: int, timeout_s: float, stage: str,
              skip_failed: bool, progress_label: str, target: str = "gcdts.drape.job:drape_task"):
@@ -182,9 +184,10 @@ def solver_options(command):
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "
                    "(never under samples/).")
+@shard_option("drape")
 @solver_options
 def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, workers, timeout_s,
-              max_frames, skip_failed, solver_set, recipes, keep_failed, fallback):
+              max_frames, skip_failed, solver_set, recipes, keep_failed, fallback, shard):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
     Newton's cloth solvers on the CPU and write GCD-format sample folders.
 
@@ -192,6 +195,7 @@ def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, wor
     body); one that misses a gate is a failed sample with its reason in manifest.jsonl, and
     nothing is written for it. Reruns skip finished samples. Exits 1 if any garment failed.
     """
+    from gcdts.dataset import select_shard
     from gcdts.drape.job import find_jobs
     from gcdts.errors import GcdtsError
 
@@ -201,6 +205,7 @@ def drape_cmd(inputs, body, body_dirs, out, spacing, rebuild_boxmesh, limit, wor
         raise click.ClickException(str(exc))
     if limit is not None:
         jobs = jobs[:limit]
+    jobs = select_shard(jobs, shard, key=lambda j: j.id)
     solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "body": body, "body_dirs": list(body_dirs), "spacing": spacing,
             "use_sample_boxmesh": not rebuild_boxmesh, "solver": solver,

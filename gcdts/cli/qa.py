@@ -6,6 +6,7 @@ import sys
 
 import click
 
+from gcdts.cli.options import shard_option
 from gcdts.errors import GcdtsError
 
 
@@ -23,18 +24,24 @@ from gcdts.errors import GcdtsError
               help="A dataset of the same garments rendered with the other --garment-texture: "
                    "the seam-cue figure of both modes on the same samples and views, and one "
                    "sample's two renders side by side.")
-def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired):
+@shard_option("check")
+def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired, shard):
     """Check a GCD-TS dataset and write report.html (self-contained) and qa.json.
 
     Counts and failure reasons from the manifest, timing and throughput, topology against the
     model's query budget, sampling coverage, per-view image checks (exposure, coverage, duplicate
     images), annotation invariants, whether projected annotations land on the rendered index
     maps, and seam-cue leakage. Memory stays bounded whatever the dataset size.
+
+    With --shard I/N the report covers that shard's samples only (default folder
+    DATASET/qa-shard-I-of-N). Shard reports are not combined: for one report of a job-array
+    dataset, `gcdts merge` the shards (or let them write one dataset) and run one qa
+    (docs/cluster.md).
     """
     from gcdts.qa import load_thresholds, run_qa
     try:
         res = run_qa(dataset, out, load_thresholds(thresholds), n_sample, workers, seed,
-                     progress=sys.stderr.isatty(), paired=paired)
+                     progress=sys.stderr.isatty(), paired=paired, shard=shard)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)

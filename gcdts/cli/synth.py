@@ -7,6 +7,7 @@ import sys
 import click
 
 from gcdts.cli.drape import solver_options
+from gcdts.cli.options import shard_option
 
 
 @click.command("synth")
@@ -27,25 +28,29 @@ from gcdts.cli.drape import solver_options
 @click.option("--skip-failed", is_flag=True, help="Do not retry samples that failed before.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
+@shard_option("make")
 @solver_options
 def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
-              keep_failed, solver_set, recipes, fallback):
+              keep_failed, solver_set, recipes, fallback, shard):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
     garment program sized from its measurements, draped with Newton's cloth solvers on the CPU and
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
     that misses a quality gate is recorded as failed in manifest.jsonl (nothing written).
     Reruns skip finished samples. Exits 1 if any sample failed."""
     from gcdts.cli.drape import run_jobs, solver_overrides
+    from gcdts.dataset import select_shard
     from gcdts.drape.synth_job import sample_ids
 
     solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
             "solver": solver, "keep_failed": keep_failed, "fallback": fallback,
             "recipes": recipes}
-    jobs = [(sid, {**base, "id": sid}) for sid in sample_ids(n, seed, start)]
+    jobs = [(sid, {**base, "id": sid})
+            for sid in select_shard(sample_ids(n, seed, start), shard)]
     done, failed, skipped = run_jobs(jobs, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="synth", skip_failed=skip_failed,
                                      progress_label="synth",
                                      target="gcdts.drape.synth_job:synth_task")
-    click.echo(f"{n} samples: {done} made, {failed} failed, {skipped} skipped")
+    click.echo(f"{len(jobs)} samples" + (f" (shard {shard[0]}/{shard[1]} of {n})" if shard else "")
+               + f": {done} made, {failed} failed, {skipped} skipped")
     sys.exit(1 if failed else 0)

@@ -3,8 +3,8 @@
 from gcdts.dataset.store import (FORMAT_VERSION, VIEWS, Dataset, DatasetError, Manifest,
                                  atomic_write_bytes, atomic_write_json, check_sample_id,
                                  derive_seed, open_dataset, parse_shard, read_dataset_json,
-                                 sha256_file, shard_of, split_of)
+                                 select_shard, sha256_file, shard_of, split_of)
 
 __all__ = ["FORMAT_VERSION", "VIEWS", "Dataset", "DatasetError", "Manifest", "atomic_write_bytes",
            "atomic_write_json", "check_sample_id", "derive_seed", "open_dataset", "parse_shard",
-           "read_dataset_json", "sha256_file", "shard_of", "split_of"]
+           "read_dataset_json", "select_shard", "sha256_file", "shard_of", "split_of"]

@@ -94,6 +94,19 @@ def parse_shard(text: str | None) -> tuple[int, int] | None:
     return i, n
 
 
+def select_shard(items, shard: tuple[int, int] | None, key=None) -> list:
+    """The items of shard ``(i, N)`` (all of them when ``shard`` is None), in their order.
+    ``key(item)`` gives an item's sample id (default: the item is the id). Every stage's
+    ``--shard i/N`` goes through here, so the N shards of any list of ids are disjoint, cover it
+    and never depend on the list's order, size or the machine (a stable hash of the id)."""
+    items = list(items)
+    if shard is None:
+        return items
+    i, n = shard
+    key = key or (lambda item: item)
+    return [item for item in items if shard_of(key(item), n) == i]
+
+
 def staging_host() -> str:
     """This machine's name as used in staging folder names (letters, digits, '-')."""
     import socket

@@ -15,7 +15,7 @@ import numpy as np
 
 from gcdts import __version__
 from gcdts.dataset import open_dataset
-from gcdts.dataset.store import DatasetError, sample_garment_texture
+from gcdts.dataset.store import DatasetError, sample_garment_texture, select_shard
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
 from gcdts.qa.checks import check_sample, seam_cue_views
@@ -61,8 +61,10 @@ def _check_one(args):
 
 def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: Thresholds | None = None,
            sample: int | None = None, workers: int = 2, seed: int = 0, progress: bool = False,
-           paired: str | Path | None = None) -> QAResult:
-    """``paired``: a dataset of the same garments rendered in the other garment texture mode;
+           paired: str | Path | None = None, shard: tuple[int, int] | None = None) -> QAResult:
+    """``shard`` (i, N): check and count only the samples (and manifest lines) of that shard
+    (``gcdts.dataset.select_shard``); the report goes to ``DATASET/qa-shard-i-of-N`` by default.
+``paired``: a dataset of the same garments rendered in the other garment texture mode;
     the report then gives the seam-cue figure of both modes on the same samples and views, and
     one sample's two renders side by side."""
     th = thresholds or Thresholds()
@@ -72,11 +74,13 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
         raise DatasetError("--paired names the dataset itself", file=pds.root)
     pids = set(pds.sample_ids()) if pds is not None else set()
     info = ds.info
-    out_dir = Path(out_dir) if out_dir else ds.root / "qa"
+    out_dir = Path(out_dir) if out_dir else ds.root / (
+        "qa" if shard is None else f"qa-shard-{shard[0]}-of-{shard[1]}")
     out_dir.mkdir(parents=True, exist_ok=True)
     t0 = time.time()
-    man = ManifestSummary(ds.manifest.records())
-    ids = ds.sample_ids()
+    man = ManifestSummary(select_shard(ds.manifest.records(), shard, key=lambda r: str(r["id"])))
+    complete = select_shard(ds.sample_ids(), shard)
+    ids = complete
     n_total = len(ids)
     if sample is not None and sample < len(ids):
         rng = np.random.default_rng(seed)
@@ -117,7 +121,7 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
             bar.close()
         tmp.close()
     failed_total = sum(c.get("failed", 0) for c in man.stages.values())
-    failed_ids = sorted(set(man.failed) - set(ds.sample_ids()))
+    failed_ids = sorted(set(man.failed) - set(complete))
     n_err += len(failed_ids)
     summary = _summary(ds, info, man, agg, th, n_total, len(ids), n_err, n_warn, failed_total,
                        time.time() - t0)
