@@ -16,11 +16,14 @@ COMMANDS = {
     "drape": "gcdts.cli.drape:drape_cmd",
     "export": "gcdts.cli.export:export_cmd",
     "inspect": "gcdts.cli.inspect:inspect_cmd",
+    "merge": "gcdts.cli.merge:merge_cmd",
+    "plan": "gcdts.cli.plan:plan_cmd",
     "qa": "gcdts.cli.qa:qa_cmd",
     "render": "gcdts.cli.render:render_cmd",
     "show": "gcdts.cli.show:show_cmd",
     "synth": "gcdts.cli.synth:synth_cmd",
     "validate": "gcdts.cli.validate:validate_cmd",
+    "verify": "gcdts.cli.verify:verify_cmd",
 }
 
 

@@ -123,15 +123,18 @@ def mock_render(gcd_folder: str | Path, root: str | Path, body_obj: str | Path |
 
 
 def fake_rendered_dataset(garment_folders, root: str | Path, size: int = 96) -> Path:
-    """A dataset of fake-rendered samples (not yet annotated)."""
-    from gcdts.dataset import open_dataset
+    """A dataset of fake-rendered samples (not yet annotated); the manifest's render lines list
+    every file with its sha256, as ``gcdts render``'s do."""
+    from gcdts.dataset import open_dataset, sha256_file
     ds = open_dataset(root, create=True, config={"renderer": "fake", "resolution": size,
                                                  "camera": {"azimuth_deg": [-180.0, 180.0]}},
                       stage="render")
     for folder in garment_folders:
         folder = Path(folder)
-        mock_render(folder, root, size=size, yfov_deg=30.0, distance=None)
+        sample = mock_render(folder, root, size=size, yfov_deg=30.0, distance=None)
+        files = {p.relative_to(sample).as_posix(): sha256_file(p)
+                 for p in sorted(sample.rglob("*")) if p.is_file()}
         ds.manifest.append({"id": folder.name, "stage": "render", "status": "done",
-                            "seconds": {"render": 0.1}})
+                            "source": str(folder), "seconds": {"render": 0.1}, "files": files})
     ds.write_splits()
     return ds.root
