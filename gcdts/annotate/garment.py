@@ -117,7 +117,9 @@ def read_rendered_sample(folder: str | os.PathLike) -> Garment:
             raise AnnotationError(f"garment.ply panel index out of range 0..{n_p - 1}",
                                   file=mesh_path)
         chains = mesh_edge_chains(pattern, mesh.faces, panel, uv / CM, file=mesh_path)
-        source = {"kind": "rendered", "folder": str(folder)}
+        # Relative to the dataset (never the absolute path): the same sample gives the same
+        # annotation.json bytes wherever its dataset lives (shards merged, datasets moved).
+        source = {"kind": "rendered", "folder": f"samples/{name}"}
         scene = folder / "scene.json"
         if scene.is_file():
             try:

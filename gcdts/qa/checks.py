@@ -618,7 +618,7 @@ def _load_pattern(out, folder: Path, meta: dict):
     src = meta.get("source") if isinstance(meta, dict) else None
     if isinstance(src, dict):
         src = src.get("spec") or src.get("folder")
-    if isinstance(src, str) and Path(src).resolve() != folder.resolve():
+    if isinstance(src, str) and Path(src).is_absolute() and Path(src).resolve() != folder.resolve():
         p = Path(src)
         cands += [p] if p.suffix == ".json" else sorted(p.glob("*_specification.json"))[:1]
     for c in cands:

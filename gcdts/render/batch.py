@@ -22,8 +22,8 @@ import numpy as np
 from gcdts.dataset.executor import WorkerPool, WorkItem
 from gcdts.dataset.locks import exclusive_lock, process_alive
 from gcdts.dataset.store import (DEFAULT_GARMENT_TEXTURE, VIEWS, Dataset, DatasetError,
-                                 atomic_write_json, open_dataset, sample_garment_texture, shard_of,
-                                 staging_host)
+                                 atomic_write_json, open_dataset, sample_garment_texture,
+                                 select_shard, staging_host)
 from gcdts.render.config import RenderConfig
 from gcdts.render.job import STAGE, recover_record
 from gcdts.render.subject import find_garment_folders
@@ -120,8 +120,7 @@ def plan_run(ds: Dataset, garment_roots, only=(), retry_failed=False, limit=None
     the mode decides every garment pixel, so it is part of what a rendered sample is made of."""
     folders = find_garment_folders(garment_roots)
     by_id = {f.name: f for f in folders}
-    if shard is not None:
-        by_id = {i: f for i, f in by_id.items() if shard_of(i, shard[1]) == shard[0]}
+    by_id = dict(select_shard(by_id.items(), shard, key=lambda kv: kv[0]))
     if only:
         missing = [i for i in only if i not in by_id]
         if missing:
