@@ -43,3 +43,113 @@ def test_cleaner_leaves_other_machines_staging(tmp_path):
     with ds.staging("s4") as tmp:                    # new folders carry pid and host
         parts = tmp.name.rsplit(".", 2)
         assert parts[1] == str(os.getpid()) and parts[2].startswith(staging_host() + "-")
+
+
+# ------------------------------------------------- --shard on every stage (one selection function)
+
+def _check_partition(parts: list[list[str]], everything: list[str]) -> None:
+    """Disjoint, complete, and balanced enough that no shard is idle on real ids."""
+    assert sorted(i for p in parts for i in p) == sorted(everything)      # complete, disjoint
+    assert all(len(set(p)) == len(p) for p in parts)
+
+
+def _captured_jobs(monkeypatch):
+    """Replace the drape/synth batch runner: record the job ids a command would run."""
+    import gcdts.cli.drape as drape_cli
+    seen: list[list[str]] = []
+
+    def fake_run_jobs(jobs, base, out, **kw):
+        seen.append([job_id for job_id, _ in jobs])
+        return len(jobs), 0, 0
+    monkeypatch.setattr(drape_cli, "run_jobs", fake_run_jobs)
+    return seen
+
+
+def test_synth_shards_partition_the_drawn_ids(monkeypatch, tmp_path):
+    from click.testing import CliRunner
+
+    from gcdts.cli import main
+    from gcdts.drape.synth_job import sample_ids
+    seen = _captured_jobs(monkeypatch)
+    args = ["synth", "--n", "60", "--seed", "7", "--start", "5", "--out", str(tmp_path / "o")]
+    for i in range(4):
+        res = CliRunner().invoke(main, args + ["--shard", f"{i}/4"])
+        assert res.exit_code == 0, res.output
+        assert f"(shard {i}/4 of 60)" in res.output
+    assert CliRunner().invoke(main, args + ["--shard", "1/4"]).exit_code == 0   # deterministic
+    assert seen[4] == seen[1]
+    _check_partition(seen[:4], sample_ids(60, 7, 5))
+    assert all(seen[:4])
+    res = CliRunner().invoke(main, args + ["--shard", "4/4"])
+    assert res.exit_code == 2 and "need 0 <= i < N" in res.output
+
+
+def test_drape_shards_partition_real_specs(monkeypatch, tmp_path, gcd_spec_files):
+    from click.testing import CliRunner
+
+    from gcdts.cli import main
+    from gcdts.drape.job import find_jobs
+    seen = _captured_jobs(monkeypatch)
+    specs = str(gcd_spec_files[0].parent.parent)
+    everything = [j.id for j in find_jobs([specs])]
+    assert len(everything) > 1000
+    for i in range(3):
+        res = CliRunner().invoke(main, ["drape", specs, "--out", str(tmp_path / "o"),
+                                        "--shard", f"{i}/3"])
+        assert res.exit_code == 0, res.output
+    _check_partition(seen, everything)
+    assert min(map(len, seen)) > len(everything) / 3 * 0.85                # balanced
+    # --limit takes the first N inputs, then the shard: the shards of a limited run cover it
+    seen.clear()
+    for i in range(3):
+        CliRunner().invoke(main, ["drape", specs, "--out", str(tmp_path / "o"), "--limit", "50",
+                                  "--shard", f"{i}/3"])
+    _check_partition(seen, everything[:50])
+
+
+def test_annotate_and_qa_shards(tmp_path, gcd_sample_dirs):
+    """End to end on a small mock-rendered dataset: `annotate --shard i/2` annotates exactly
+    shard i, the two cover the dataset; `qa --shard` checks and counts only its shard."""
+    import json
+
+    from click.testing import CliRunner
+
+    from gcdts.cli import main
+    from gcdts.dataset import Manifest, select_shard
+    from gcdts.qa import run_qa
+    from gcdts.testing.fake_render import fake_rendered_dataset
+    ds = tmp_path / "ds"
+    fake_rendered_dataset(gcd_sample_dirs, ds, size=32)
+    ids = sorted(p.name for p in gcd_sample_dirs)
+    parts = []
+    for i in range(2):
+        res = CliRunner().invoke(main, ["annotate", str(ds), "--shard", f"{i}/2"])
+        assert res.exit_code == 0, res.output
+        lines = [r for r in Manifest(ds / "manifest.jsonl").records() if r["stage"] == "annotate"]
+        parts.append(sorted({r["id"] for r in lines} - {i for p in parts for i in p}))
+        assert parts[-1] == select_shard(ids, (i, 2))
+    _check_partition(parts, ids)
+    # --garments mode: shards by folder name
+    for i in range(2):
+        res = CliRunner().invoke(main, ["annotate", "--garments", str(gcd_sample_dirs[0].parent),
+                                        "--out", str(tmp_path / "g"), "--shard", f"{i}/2"])
+        assert res.exit_code == 0, res.output
+        assert f"{len(select_shard(ids, (i, 2)))} samples" in res.output
+    assert sorted(p.name for p in (tmp_path / "g" / "samples").iterdir()) == ids
+    # qa of shard 1 only (one run: the partition is the same function); one recorded failure
+    # in each shard: the report counts its own only
+    fails = {shard_of(f"rand_FAIL{k}", 2): f"rand_FAIL{k}" for k in range(20)}
+    for sid in fails.values():
+        Manifest(ds / "manifest.jsonl").append({"id": sid, "stage": "render", "status": "failed",
+                                                "error": {"type": "X", "message": "boom"}})
+    mine = select_shard(ids, (1, 2))
+    res = run_qa(ds, workers=1, shard=(1, 2))
+    assert res.out_dir == ds / "qa-shard-1-of-2"
+    c = res.summary["counts"]
+    assert c["samples_complete"] == c["samples_checked"] == len(mine)
+    assert c["stages"]["annotate"]["done"] == len(mine)
+    qa = json.loads((res.out_dir / "qa.json").read_text())
+    flagged = {s["id"] for s in qa["samples"]}
+    assert fails[1] in flagged and fails[0] not in flagged
+    assert flagged <= set(mine) | {fails[1]}
+    assert c["stages"]["render"] == {"done": len(mine), "failed": 1}
