@@ -33,6 +33,8 @@ from gcdts.testing.fake_render import mock_render  # noqa: E402
 from gcdts.annotate.store import json_bytes, npz_bytes  # noqa: E402
 from gcdts.dataset import open_dataset  # noqa: E402
 
+import _rates  # noqa: E402 - tools/_rates.py, beside this script
+
 
 def _times(fn, repeats):
     wall, cpu = [], []
@@ -49,6 +51,7 @@ def main():
     ap.add_argument("--repeats", type=int, default=7)
     ap.add_argument("--size", type=int, default=518, help="mock render resolution (pixels)")
     ap.add_argument("--samples", default=str(REPO.parent / "shared" / "data" / "gcd" / "samples"))
+    _rates.add_flag(ap)
     args = ap.parse_args()
     dirs = sorted(p for p in Path(args.samples).iterdir() if p.is_dir() and p.name.startswith("rand_"))
     if not dirs:
@@ -93,6 +96,8 @@ def main():
             assert rec["status"] == "done", rec
 
         rw, rc = _times(rendered, args.repeats)
+        ann_mb = sum((rroot / "samples" / med_dir.name / f).stat().st_size
+                     for f in ("annotation.npz", "annotation.json")) / 1e6
         peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
@@ -111,6 +116,12 @@ def main():
     print(f"rendered {med_dir.name} in place (4 views {args.size}², projections + depth test): "
           f"{rw:.3f} s wall, {rc:.3f} s CPU = {1 / rc:.1f} samples/s per core")
     allc = sum(r[7] for r in rows)
+    if args.record_rates:
+        _rates.record_rate("annotate", args.record_rates, cpu_seconds_per_sample=rc,
+                           disk_mb_per_sample=ann_mb,
+                           source=f"tools/bench_annotate.py: rendered {med_dir.name} annotated in "
+                                  f"place (4 views {args.size}², mock renderer), median CPU s of "
+                                  f"{args.repeats}; disk = its annotation.npz + annotation.json")
     print(f"all {len(rows)} samples end to end: {len(rows) / allc:.1f} samples/s per core")
     print(f"peak resident memory: {peak_gcd_mb:.0f} MB after annotating the GCD samples "
           f"(target < 500 MB); {peak_mb:.0f} MB after the rendered part (includes the mock "

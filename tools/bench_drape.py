@@ -23,6 +23,8 @@ from pathlib import Path
 
 import numpy as np
 
+import _rates  # noqa: E402 - tools/_rates.py, beside this script
+
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 SAMPLES = REPO.parent / "shared" / "data" / "gcd" / "samples"
@@ -175,6 +177,20 @@ def manifest(args):
             mid = order[len(order) // 2]
             print(f"median-size garment: {recs[mid]['id']} ({verts[mid]} vertices) "
                   f"{secs[mid]:.0f} s")
+    if getattr(args, "record_rates", None):
+        if not secs or not recs:
+            raise SystemExit("--record-rates: no timed garments in this manifest")
+        folders = [Path(args.run) / "samples" / r["id"] for r in done]
+        sizes = [sum(p.stat().st_size for p in f.rglob("*") if p.is_file())
+                 for f in folders if f.is_dir()]
+        values = {"cpu_seconds_per_sample": float(np.mean(secs)), "cores_per_task": 1,
+                  "pass_rate": len(done) / len(recs)}
+        if sizes:
+            values["disk_mb_per_sample"] = float(np.mean(sizes)) / 1e6
+        _rates.record_rate("drape", args.record_rates, **values,
+                           source=f"tools/bench_drape.py manifest {args.run}: mean seconds per "
+                                  f"garment (one core each, failures included) over {len(secs)}, "
+                                  f"{len(done)} of {len(recs)} passed; disk = mean sample folder")
     st = [r["quality"]["stretch_ok_fraction"] for r in recs if "quality" in r]
     if st:
         print(f"stretch ok fraction: median {np.median(st):.3f}, p10 {np.percentile(st, 10):.3f}; "
@@ -198,6 +214,7 @@ def main():
     f.add_argument("--only", default=None, help="comma-separated sample ids (default: all)")
     m = sub.add_parser("manifest")
     m.add_argument("run")
+    _rates.add_flag(m)
     args = ap.parse_args()
     {"fidelity": fidelity, "manifest": manifest}[args.cmd](args)
 

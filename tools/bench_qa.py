@@ -26,6 +26,8 @@ from pathlib import Path
 
 import numpy as np
 
+import _rates  # noqa: E402 - tools/_rates.py, beside this script
+
 REPO = Path(__file__).resolve().parents[1]
 
 
@@ -70,6 +72,7 @@ def main():
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--size", type=int, default=518)
     ap.add_argument("--data", default=str(REPO.parent / "shared" / "data"))
+    _rates.add_flag(ap)
     args = ap.parse_args()
     tmp = Path(tempfile.mkdtemp(prefix="bench_qa_"))
     rows = []
@@ -92,6 +95,11 @@ def main():
     print(f"\nbuild (mock render + annotate) {rows[-1][4]:.0f} s for {rows[-1][0]}; "
           f"workers {args.workers}; load average {os.getloadavg()[0]:.2f}; "
           f"peak RSS ratio {rows[-1][3] / rows[0][3]:.2f} for {rows[-1][0] / rows[0][0]:.0f}× the samples")
+    if args.record_rates:
+        n, wall = rows[-1][0], rows[-1][1]
+        _rates.record_rate("qa", args.record_rates, cpu_seconds_per_sample=wall * args.workers / n,
+                           source=f"tools/bench_qa.py: {n} samples ({args.size}²) in {wall:.1f} s "
+                                  f"wall with {args.workers} QA workers (core-s = wall × workers / n)")
 
 
 if __name__ == "__main__":

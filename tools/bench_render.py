@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+import _rates  # noqa: E402 - tools/_rates.py, beside this script
+
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO.parent / "shared" / "data" / "gcd" / "samples"
 PRESETS = ("reference", "blenderproc", "balanced", "fast:samples=16", "fast")
@@ -131,6 +133,7 @@ def main() -> None:
     ap.add_argument("--memory", type=int, default=0, help="also run N samples through one worker")
     ap.add_argument("--memory-resolution", type=int, default=128)
     ap.add_argument("--cache", default=str(Path(tempfile.gettempdir()) / "gcdts_bench_cache"))
+    _rates.add_flag(ap)
     ap.add_argument("--child", help=argparse.SUPPRESS)
     ap.add_argument("--out", help=argparse.SUPPRESS)
     args = ap.parse_args()
@@ -219,6 +222,16 @@ def main() -> None:
               f"{m['wall']:.0f} s; RSS after sample 1: {rss[0]:.0f} MB, after {k}: {rss[k - 1]:.0f} MB, "
               f"max after that: {max(rss[k:]):.0f} MB, last: {rss[-1]:.0f} MB; "
               f"growth after warm-up: {max(rss[k:]) - rss[k - 1]:.1f} MB")
+    if args.record_rates:
+        fast = next((row for row in rows if row[0] == "fast"), None)
+        if fast is None:
+            raise SystemExit("--record-rates needs the fast preset (the default) in --presets")
+        cpu_sample = 4 * (fast[6] + fast[7]) * args.threads
+        _rates.record_rate("render", args.record_rates, cpu_seconds_per_sample=cpu_sample,
+                           cores_per_task=args.threads,
+                           source=f"tools/bench_render.py: fast preset, {Path(args.sample).name}, "
+                                  f"{args.resolution}², CPU s of the RGB + index/depth passes of "
+                                  f"{args.n_views} views scaled to 4 (no scene build, no I/O)")
     load = os.getloadavg()
     print(f"\n# load average at end {load[0]:.2f} {load[1]:.2f} {load[2]:.2f}")
 
