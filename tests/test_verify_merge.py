@@ -234,3 +234,45 @@ def test_merge_duplicate_ids(datasets, tmp_path):
     assert f"sample {sid} is in {shards[0]} and {twin} with different content" in res.output
     assert "views/back.png differs" in res.output
     assert not out.exists()
+
+
+def test_render_settings_compared_as_render_does():
+    from gcdts.dataset.merge import config_mismatches
+
+    def info(**settings):
+        s = {"resolution": 518, "seed": 0, "texture_cache": "/node1/cache", **settings}
+        return {"format_version": "1.0", "views": ["front", "back", "left", "right"],
+                "config": {"render": {"settings": s, "templates": {"studio": {"k": 1}}}}}
+    assert config_mismatches(info(), info(texture_cache="/node2/cache")) == []   # runtime only
+    assert config_mismatches(info(), info(seed=1)) == ["config.render.settings.seed"]
+    assert config_mismatches(info(), info(resolution=256)) == ["config.render.settings.resolution"]
+    other = info()
+    other["config"]["render"]["templates"]["studio"]["k"] = 2
+    assert config_mismatches(info(), other) == ["config.render.templates (content)"]
+    other = info()
+    other["views"] = ["front", "back"]
+    assert config_mismatches(info(), other) == ["views"]
+
+
+def test_merge_refuses_bad_outs_and_a_changed_input_on_rerun(datasets, tmp_path):
+    _, shards = datasets
+    res = CliRunner().invoke(main, ["merge", str(shards[0]), str(shards[0]), str(shards[1])])
+    assert res.exit_code == 2 and "OUT is (inside) an input dataset" in res.output
+    before = sorted(p.name for p in (shards[0] / "samples").iterdir())
+    res = CliRunner().invoke(main, ["merge", str(shards[0]), str(shards[1])])
+    assert res.exit_code == 2 and "a dataset `gcdts merge` did not write" in res.output
+    assert sorted(p.name for p in (shards[0] / "samples").iterdir()) == before
+    junk = tmp_path / "junk"
+    junk.mkdir()
+    (junk / "file.txt").write_text("x")
+    res = CliRunner().invoke(main, ["merge", str(junk), str(shards[0])])
+    assert res.exit_code == 2 and "is not empty and is not a dataset" in res.output
+    src = tmp_path / "src"
+    shutil.copytree(shards[0], src)
+    out = tmp_path / "out"
+    assert CliRunner().invoke(main, ["merge", "--copy", str(out), str(src)]).exit_code == 0
+    sid, folder = _sample(src)
+    (folder / "scene.json").write_text((folder / "scene.json").read_text() + " ")
+    res = CliRunner().invoke(main, ["merge", str(out), str(src)])
+    assert res.exit_code == 2
+    assert f"sample {sid} is in OUT and in {src} with different content (scene.json differs)" in res.output

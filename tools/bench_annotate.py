@@ -33,7 +33,8 @@ from gcdts.testing.fake_render import mock_render  # noqa: E402
 from gcdts.annotate.store import json_bytes, npz_bytes  # noqa: E402
 from gcdts.dataset import open_dataset  # noqa: E402
 
-import _rates  # noqa: E402 - tools/_rates.py, beside this script
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # tools/_rates.py
+import _rates  # noqa: E402
 
 
 def _times(fn, repeats):

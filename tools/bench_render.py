@@ -34,7 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
-import _rates  # noqa: E402 - tools/_rates.py, beside this script
+sys.path.insert(0, str(Path(__file__).resolve().parent))   # tools/_rates.py
+import _rates  # noqa: E402
 
 REPO = Path(__file__).resolve().parents[1]
 SAMPLES = REPO.parent / "shared" / "data" / "gcd" / "samples"

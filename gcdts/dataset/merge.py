@@ -17,7 +17,9 @@
   (the last line per id and stage still wins); ``splits.json`` keeps the split the inputs gave
   each sample (the hash rule where none did); ``stats.json`` is recomputed from the manifest's
   per-sample sums over the merged train split (the same numbers as one dataset rendered whole).
-- Rerunning the same merge after a kill finishes it (identical samples are skipped).
+- OUT is a new or empty folder, or what an earlier merge wrote: rerunning the same merge after a
+  kill finishes it (identical samples are skipped); a dataset of a stage run is never merged
+  into.
   No other process may write OUT during a merge (``OUT/.merge.lock``).
 """
 
@@ -131,8 +133,12 @@ def merge_datasets(out: str | os.PathLike, inputs, *, link: bool = True,
             raise DatasetError("OUT is (inside) an input dataset", file=out)
     infos = [(r, read_dataset_json(r)) for r in roots]
     out_info = read_dataset_json(out) if (out / "dataset.json").exists() else None
-    if out_info is None and out.exists() and any(out.iterdir()):
+    if out_info is None and out.exists() and any(p.name != ".merge.lock" for p in out.iterdir()):
         raise DatasetError("OUT exists, is not empty and is not a dataset", file=out)
+    if out_info is not None and "merged_from" not in out_info:
+        raise DatasetError("OUT is a dataset `gcdts merge` did not write: merge into a new "
+                           "folder (name this dataset as an input to include its samples)",
+                           file=out)
     named = ([(out, out_info)] if out_info is not None else []) + infos
     for i, (ra, ia) in enumerate(named):
         for rb, ib in named[i + 1:]:

@@ -64,6 +64,7 @@ class VerifyReport:
     failed: dict[str, str] = field(default_factory=dict)     # id -> "stage: message"
     problems: list[Problem] = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    _sha_cache: dict = field(default_factory=dict, repr=False)
 
     @property
     def ok(self) -> bool:
@@ -147,11 +148,15 @@ def _check_json(path: Path, sid: str, report: VerifyReport) -> object | None:
 
 
 def _sha(path: Path, report: VerifyReport) -> str | None:
-    try:
-        report.hashed += 1
-        return sha256_file(path)
-    except OSError:
-        return None
+    """sha256 of a file, each file read once per run (a depth map is checked against both the
+    manifest and annotation.json)."""
+    if path not in report._sha_cache:
+        try:
+            report._sha_cache[path] = sha256_file(path)
+            report.hashed += 1
+        except OSError:
+            report._sha_cache[path] = None
+    return report._sha_cache[path]
 
 
 def verify_dataset(root: str | os.PathLike, *, hashes: bool = True,
