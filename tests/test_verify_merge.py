@@ -33,14 +33,14 @@ def datasets(tmp_path_factory, gcd_sample_dirs):
     tasks on separate disks would)."""
     base = tmp_path_factory.mktemp("vm")
     whole = base / "whole"
-    fake_rendered_dataset(gcd_sample_dirs, whole, size=40)
+    fake_rendered_dataset(gcd_sample_dirs, whole, size=40, record_files=True)
     s, _ = annotate_dataset(whole, Settings(seed=3))
     assert not s.failed
     shards = []
     for i in range(N_SHARDS):
         root = base / f"shard{i}"
         mine = select_shard(gcd_sample_dirs, (i, N_SHARDS), key=lambda p: p.name)
-        fake_rendered_dataset(mine, root, size=40)
+        fake_rendered_dataset(mine, root, size=40, record_files=True)
         s, _ = annotate_dataset(root, Settings(seed=3), shard=(i, N_SHARDS))
         assert not s.failed and len(s.done) == len(mine)
         shards.append(root)

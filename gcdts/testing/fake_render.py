@@ -122,9 +122,11 @@ def mock_render(gcd_folder: str | Path, root: str | Path, body_obj: str | Path |
     return ds.sample_dir(gcd_folder.name)
 
 
-def fake_rendered_dataset(garment_folders, root: str | Path, size: int = 96) -> Path:
-    """A dataset of fake-rendered samples (not yet annotated); the manifest's render lines list
-    every file with its sha256, as ``gcdts render``'s do."""
+def fake_rendered_dataset(garment_folders, root: str | Path, size: int = 96,
+                          record_files: bool = False) -> Path:
+    """A dataset of fake-rendered samples (not yet annotated). With ``record_files`` the
+    manifest's render lines list every file with its sha256 and the garment folder, as
+    ``gcdts render``'s do (so ``gcdts verify`` and ``gcdts export`` check the views' bytes)."""
     from gcdts.dataset import open_dataset, sha256_file
     ds = open_dataset(root, create=True, config={"renderer": "fake", "resolution": size,
                                                  "camera": {"azimuth_deg": [-180.0, 180.0]}},
@@ -132,9 +134,11 @@ def fake_rendered_dataset(garment_folders, root: str | Path, size: int = 96) -> 
     for folder in garment_folders:
         folder = Path(folder)
         sample = mock_render(folder, root, size=size, yfov_deg=30.0, distance=None)
-        files = {p.relative_to(sample).as_posix(): sha256_file(p)
-                 for p in sorted(sample.rglob("*")) if p.is_file()}
-        ds.manifest.append({"id": folder.name, "stage": "render", "status": "done",
-                            "source": str(folder), "seconds": {"render": 0.1}, "files": files})
+        rec = {"id": folder.name, "stage": "render", "status": "done", "seconds": {"render": 0.1}}
+        if record_files:
+            rec["source"] = str(folder)
+            rec["files"] = {p.relative_to(sample).as_posix(): sha256_file(p)
+                            for p in sorted(sample.rglob("*")) if p.is_file()}
+        ds.manifest.append(rec)
     ds.write_splits()
     return ds.root
