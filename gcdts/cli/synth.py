@@ -16,7 +16,8 @@ from gcdts.cli.options import shard_option
 @click.option("--out", required=True, type=click.Path(file_okay=False),
               help="Output folder: samples/<id>/ GCD-format folders + manifest.jsonl.")
 @click.option("--start", type=int, default=0, show_default=True,
-              help="First sample index (ids synth_<seed>_<index>); for sharding.")
+              help="First sample index (ids synth_<seed>_<index>): contiguous ranges per run "
+                   "(--shard I/N splits one range over job-array tasks instead).")
 @click.option("--family", type=click.Choice(["skirt", "pants", "top", "dress"]), default=None,
               help="Only this garment family (default: drawn per sample).")
 @click.option("--spacing", default=1.0, show_default=True, help="Box-mesh edge length, cm.")
