@@ -276,3 +276,9 @@ def test_merge_refuses_bad_outs_and_a_changed_input_on_rerun(datasets, tmp_path)
     res = CliRunner().invoke(main, ["merge", str(out), str(src)])
     assert res.exit_code == 2
     assert f"sample {sid} is in OUT and in {src} with different content (scene.json differs)" in res.output
+
+
+def test_hidden_folder_under_samples_is_stray(clean):
+    (clean / "samples" / ".partial").mkdir()
+    res = _verify(clean)
+    assert res.exit_code == 1 and "STRAY .partial: not a sample folder" in res.output

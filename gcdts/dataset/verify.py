@@ -184,7 +184,10 @@ def verify_dataset(root: str | os.PathLike, *, hashes: bool = True,
         try:
             check_sample_id(sid)
         except DatasetError as exc:
-            report.add("manifest", sid, root / "manifest.jsonl", str(exc))
+            if sid in disk:
+                report.add("stray", sid, samples_dir / sid, f"not a sample folder: {exc}")
+            else:
+                report.add("manifest", sid, root / "manifest.jsonl", str(exc))
             continue
         records = by_id.get(sid, [])
         last: dict[str, dict] = {}
@@ -199,7 +202,8 @@ def verify_dataset(root: str | os.PathLike, *, hashes: bool = True,
         if not promise.done:
             if sid in disk:
                 report.add("stray", sid, folder, "sample folder with no `done` line in "
-                           "manifest.jsonl (not written by a finished stage run)")
+                           "manifest.jsonl (a run killed before it recorded the sample, or "
+                           "not written by gcdts: rerun the stage)")
             continue
         if sid not in disk:
             report.add("missing", sid, folder, "the manifest says done but the sample folder "
