@@ -141,3 +141,13 @@ def test_record_rate_updates_one_stage_and_refuses_a_bad_value(tmp_path, monkeyp
     with pytest.raises(RatesError, match="must be > 0"):
         _rates.record_rate("qa", p, cpu_seconds_per_sample=0.0, source="x")
     assert p.read_text() == before                                  # the table is untouched
+
+
+def test_cluster_docs_show_the_plan_of_the_current_rates():
+    """docs/cluster.md quotes `gcdts plan --samples 100000 --cluster-cores 512` on
+    docs/rates.json: a benchmark that records new rates makes this fail until the page shows
+    them."""
+    res = CliRunner().invoke(main, ["plan", "--samples", "100000", "--cluster-cores", "512"])
+    assert res.exit_code == 0
+    doc = (REPO / "docs" / "cluster.md").read_text()
+    assert res.output.strip() in doc
