@@ -278,6 +278,13 @@ def test_merge_refuses_bad_outs_and_a_changed_input_on_rerun(datasets, tmp_path)
     assert f"sample {sid} is in OUT and in {src} with different content (scene.json differs)" in res.output
 
 
+def test_truncated_stats_json(clean):
+    (clean / "stats.json").write_text('{"mean": [0.5, 0.')
+    res = _verify(clean)
+    assert res.exit_code == 1 and "INVALID: invalid JSON" in res.output
+    assert str(clean / "stats.json") in res.output
+
+
 def test_hidden_folder_under_samples_is_stray(clean):
     (clean / "samples" / ".partial").mkdir()
     res = _verify(clean)

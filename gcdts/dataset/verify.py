@@ -12,7 +12,7 @@ What a dataset promises (docs/format.md, docs/cluster.md):
   (``files``), every file in it is listed;
 - recorded hashes hold: the manifest's ``files``, ``annotation.json``'s ``npz_sha256`` and the
   sha256 of the annotation's inputs that lie in the sample (views, cameras, mesh, spec);
-  every ``.json`` file parses;
+  every ``.json`` file of a sample, and ``stats.json``, parses;
 - ``splits.json`` (when written) lists every complete sample exactly once and nothing else.
 
 Samples whose last line of a stage is ``failed`` are counted, not gaps: a failure is a
@@ -231,6 +231,8 @@ def verify_dataset(root: str | os.PathLike, *, hashes: bool = True,
         if "annotation.json" in present_set:
             _check_annotation(folder, sid, present_set, hashes, report)
     _check_splits(root, complete, shard, report)
+    if (root / "stats.json").exists() and shard is None:
+        _check_json(root / "stats.json", None, report)
     staging = root / ".staging"
     if staging.is_dir():
         left = sorted(p.name for p in staging.iterdir())
