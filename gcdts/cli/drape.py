@@ -7,6 +7,8 @@ import time
 
 import click
 
+from gcdts.cli.options import shard_option
+
 
 def run_jobs(jobs, payload_base: dict, out, *, workers: int, timeout_s: float, stage: str,
              skip_failed: bool, progress_label: str, target: str = "gcdts.drape.job:drape_task"):
@@ -190,11 +192,12 @@ def solver_options(command):
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "
                    "(never under samples/).")
+@shard_option("drape")
 @solver_options
 @click.pass_context
 def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out, spacing,
               rebuild_boxmesh, limit, workers, timeout_s, max_frames, skip_failed, solver_set,
-              recipes, keep_failed, fallback):
+              recipes, keep_failed, fallback, shard):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
     Newton's cloth solvers on the CPU and write GCD-format sample folders.
 
@@ -203,6 +206,7 @@ def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out
     nothing is written for it. Reruns skip finished samples. Exits 1 if any garment failed.
     """
     from gcdts.cli.runconfig import drape_config, drape_toml
+    from gcdts.dataset import select_shard
     from gcdts.drape.job import find_jobs
     from gcdts.errors import GcdtsError
 
@@ -218,6 +222,7 @@ def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out
         raise click.ClickException(str(exc))
     if limit is not None:
         jobs = jobs[:limit]
+    jobs = select_shard(jobs, shard, key=lambda j: j.id)
     base = {"out": str(out), **config.to_dict()}
     payloads = [(j.id, {**j.to_payload(), **base}) for j in jobs]
     done, failed, skipped = run_jobs(payloads, base, out, workers=workers, timeout_s=timeout_s,
