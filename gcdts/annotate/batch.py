@@ -6,26 +6,39 @@ Writes are atomic: new samples are built in the dataset's staging folder and ren
 ``samples/<id>``; in-place annotations are written to temporary names and renamed. A sample whose
 ``annotation.json`` records the same inputs digest (annotator version, parameters, sha256 of
 every input file) and whose npz matches is skipped unless ``force``.
+
+Samples run in :class:`~gcdts.dataset.executor.WorkerPool` subprocesses (``workers`` of them;
+0: in this process): a sample that segfaults, passes the memory cap or hangs past ``timeout_s``
+fails alone, with its ``failure_class``; the parent writes every manifest line.
 """
 
 from __future__ import annotations
 
+import logging
 import os
 import shutil
 import time
-from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass, field
+from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from gcdts.annotate.build import SEED_PURPOSE, AnnotationParams, annotate, inputs_digest
 from gcdts.annotate.garment import read_gcd_folder, read_rendered_sample
 from gcdts.annotate.store import annotation_is_current, write_annotation
 from gcdts.annotate.views import DEPTH_TOL_M, has_views, read_views, view_files
+from gcdts.dataset.executor import WorkerPool, WorkItem
 from gcdts.dataset.locks import error_record
 from gcdts.dataset.store import check_sample_id, derive_seed, open_dataset
 from gcdts.errors import GcdtsError
 
 STAGE = "annotate"
+TARGET = "gcdts.annotate.batch:worker_task"
+# Per-sample worker limits: an annotation takes seconds and a few hundred MB (the largest GCD
+# garments ~1 GB); recycling bounds what leaks across samples.
+TIMEOUT_S = 900.0
+ITEMS_PER_WORKER = 100
+MAX_WORKER_MB = 4000.0
+
+log = logging.getLogger(__name__)
 
 
 @dataclass
@@ -159,7 +172,20 @@ def annotate_rendered(root: str, sid: str, settings: Settings) -> dict:
                 "seconds": {"total": round(time.perf_counter() - t0, 4)}}
 
 
-def _run(fn, root: Path, items: list[str], settings: Settings, workers: int, on_result) -> Summary:
+# What a worker runs: the payload names the function, the dataset and the item.
+_TASKS = {"garment_folder": annotate_garment_folder, "rendered": annotate_rendered}
+
+
+def worker_task(payload: dict) -> dict:
+    """Pool target: ``{"task", "root", "item", "settings"}`` → the manifest record."""
+    fn = _TASKS[payload["task"]]
+    return fn(payload["root"], payload["item"], Settings(**payload["settings"]))
+
+
+def _run(task: str, root: Path, items: list[tuple[str, str]], settings: Settings, workers: int,
+         on_result, timeout_s: float | None = TIMEOUT_S) -> Summary:
+    """Annotate ``items`` ((sample id, item) pairs) with ``_TASKS[task]``; one manifest line
+    per sample annotated or failed."""
     ds = open_dataset(root)
     summary = Summary()
 
@@ -168,6 +194,8 @@ def _run(fn, root: Path, items: list[str], settings: Settings, workers: int, on_
         if status == "skipped":
             summary.skipped.append(rec["id"])
         else:
+            if status == "failed":
+                rec.setdefault("failure_class", "error")
             ds.manifest.append(rec)
             if status == "done":
                 summary.done.append(rec["id"])
@@ -175,23 +203,40 @@ def _run(fn, root: Path, items: list[str], settings: Settings, workers: int, on_
                 summary.failed.append({"id": rec["id"], "error": rec["error"]})
         on_result(rec)
 
-    if workers <= 1 or len(items) <= 1:
-        for item in items:
+    if workers <= 0:
+        fn = _TASKS[task]
+        for _, item in items:
             take(fn(str(root), item, settings))
     else:
-        import multiprocessing
-        ctx = multiprocessing.get_context("spawn")
-        with ProcessPoolExecutor(max_workers=workers, mp_context=ctx) as pool:
-            futures = [pool.submit(fn, str(root), item, settings) for item in items]
-            for fut in futures:
-                take(fut.result())
+        payload = {"task": task, "root": str(root), "settings": asdict(settings)}
+        source = {sid: item for sid, item in items}
+        pool = WorkerPool(TARGET, workers=workers, items_per_worker=ITEMS_PER_WORKER,
+                          timeout_s=timeout_s, max_rss_mb=MAX_WORKER_MB,
+                          log_dir=Path(root) / "logs", env={"OMP_NUM_THREADS": 1})
+        for res in pool.run([WorkItem(sid, {**payload, "item": item}) for sid, item in items]):
+            if res.ok:
+                take(res.value)
+                continue
+            # The worker died, hung or could not run the task at all: the sample fails alone.
+            log.info("annotate %s failed (%s): %s", res.id, res.failure_class,
+                     res.error.get("message"))
+            rec = {"id": res.id, "stage": STAGE}
+            if task == "garment_folder":
+                rec["source"] = source[res.id]
+            take({**rec, "status": "failed",
+                  "error": {k: res.error[k] for k in ("type", "message", "file", "location")
+                            if res.error.get(k) is not None},
+                  "failure_class": res.failure_class,
+                  "seconds": {"total": round(res.seconds, 4)},
+                  "worker": {"pid": res.pid, "rss_mb": res.rss_mb}})
     if summary.done:
         ds.write_splits()
     return summary
 
 
 def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, settings: Settings,
-                      workers: int = 1, on_result=lambda rec: None) -> Summary:
+                      workers: int = 1, on_result=lambda rec: None,
+                      timeout_s: float | None = TIMEOUT_S) -> Summary:
     """Annotate every GCD-format folder under ``garments`` into the dataset ``out`` (created
     if needed; ``dataset.json`` records the settings under ``config.annotate``)."""
     folders = find_garment_folders(garments)
@@ -204,11 +249,12 @@ def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, setti
         if f.name in first:
             dupes.append({"id": f.name, "stage": STAGE, "source": str(f), "status": "failed",
                           "error": {"type": "SampleError", "message":
-                                    f"{f}: sample id {f.name!r} already taken by {first[f.name]}"}})
+                                    f"{f}: sample id {f.name!r} already taken by {first[f.name]}"},
+                          "failure_class": "error"})
         else:
             first[f.name] = f
-            unique.append(str(f))
-    summary = _run(annotate_garment_folder, Path(out), unique, settings, workers, on_result)
+            unique.append((f.name, str(f)))
+    summary = _run("garment_folder", Path(out), unique, settings, workers, on_result, timeout_s)
     for rec in dupes:
         ds.manifest.append(rec)
         summary.failed.append({"id": rec["id"], "error": rec["error"]})
@@ -217,14 +263,16 @@ def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, setti
 
 
 def annotate_dataset(root: str | os.PathLike, settings: Settings, workers: int = 1,
-                     on_result=lambda rec: None) -> tuple[Summary, list[str]]:
+                     on_result=lambda rec: None,
+                     timeout_s: float | None = TIMEOUT_S) -> tuple[Summary, list[str]]:
     """Annotate every rendered sample (one holding ``garment.ply``) of dataset ``root`` in
     place. Returns the summary and the ids of samples left alone because they are not rendered."""
     ds = open_dataset(root, config=settings.config(), stage=STAGE)
     ids = ds.sample_ids()
     rendered = [i for i in ids if (ds.sample_dir(i) / "garment.ply").is_file()]
     other = [i for i in ids if i not in set(rendered)]
-    return _run(annotate_rendered, Path(root), rendered, settings, workers, on_result), other
+    return _run("rendered", Path(root), [(i, i) for i in rendered], settings, workers, on_result,
+                timeout_s), other
 
 
 __all__ = ["Settings", "Summary", "annotate_dataset", "annotate_garments",

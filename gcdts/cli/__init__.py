@@ -4,6 +4,8 @@ never imports Blender unless it needs it). Add a command: one line in ``COMMANDS
 from __future__ import annotations
 
 import importlib
+import logging
+import sys
 
 import click
 
@@ -36,10 +38,54 @@ class LazyGroup(click.Group):
         return getattr(importlib.import_module(module), attr)
 
 
+class _TqdmHandler(logging.Handler):
+    """Log records on stderr through ``tqdm.write``, so they never tear a progress bar; the
+    stream is looked up at each record (click's test runner swaps it)."""
+
+    def emit(self, record):
+        try:
+            msg = self.format(record)
+            try:
+                from tqdm import tqdm
+                tqdm.write(msg, file=sys.stderr)
+            except ImportError:
+                print(msg, file=sys.stderr)
+        except Exception:          # noqa: BLE001 - logging must never end a run
+            self.handleError(record)
+
+
+def log_level(verbose: int, quiet: bool) -> int:
+    """``-q``: errors only; none: warnings (today's quiet output); ``-v``: info (recipe
+    attempts, worker recycling and kills); ``-vv``: debug."""
+    if quiet:
+        return logging.ERROR
+    return {0: logging.WARNING, 1: logging.INFO}.get(verbose, logging.DEBUG)
+
+
+def configure_logging(level: int) -> None:
+    """One stderr handler on the ``gcdts`` and ``reweaver`` loggers at ``level`` (again: the
+    handler is replaced, not added twice)."""
+    for name in ("gcdts", "reweaver"):
+        logger = logging.getLogger(name)
+        for h in [h for h in logger.handlers if isinstance(h, _TqdmHandler)]:
+            logger.removeHandler(h)
+        handler = _TqdmHandler()
+        handler.setFormatter(logging.Formatter("%(levelname)s %(name)s: %(message)s"))
+        logger.addHandler(handler)
+        logger.setLevel(level)
+
+
 @click.group(cls=LazyGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.version_option(__version__, prog_name="gcdts")
-def main():
+@click.option("-v", "--verbose", count=True,
+              help="More log output on stderr: -v what happens (recipe attempts, worker "
+                   "recycling and kills), -vv debugging detail.")
+@click.option("-q", "--quiet", is_flag=True, help="Log errors only.")
+def main(verbose, quiet):
     """gcdts: build GCD-TS, multi-view images of dressed bodies with sewing-pattern annotations.
 
     Pipeline: synth/drape → render → annotate → qa. Every command takes --help.
     """
+    if verbose and quiet:
+        raise click.UsageError("-v and -q exclude each other")
+    configure_logging(log_level(verbose, quiet))

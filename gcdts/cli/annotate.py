@@ -24,12 +24,16 @@ def _dataset_seed(root) -> int | None:
 @click.option("--seed", type=int, default=None,
               help="Dataset seed for the patch sampling (default: the one recorded in "
                    "dataset.json, else 0). Each sample derives its own.")
-@click.option("--workers", type=int, default=1, show_default=True, help="Processes.")
+@click.option("--workers", type=int, default=1, show_default=True,
+              help="Worker subprocesses (a crash, a hang or a memory blow-up fails that sample "
+                   "only); 0: in this process.")
+@click.option("--timeout", "timeout_s", type=float, default=900, show_default=True,
+              help="Per-sample time limit in seconds (worker subprocesses only).")
 @click.option("--force", is_flag=True, help="Re-annotate samples that are already current.")
 @click.option("--depth-tol", type=float, default=None,
               help="Visibility: a curve point is visible up to this many metres behind the "
                    "depth map [default: 0.01].")
-def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol):
+def annotate_cmd(dataset, garments, out, seed, workers, timeout_s, force, depth_tol):
     """Write annotation.npz / annotation.json: 3D patches and curves linked to the 2D panels.
 
     \b
@@ -76,10 +80,10 @@ def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol):
             from gcdts.annotate.batch import find_garment_folders
             if bar:
                 bar.total = len(find_garment_folders(garments))
-            summary = annotate_garments(garments, out, settings, workers, on_result)
+            summary = annotate_garments(garments, out, settings, workers, on_result, timeout_s)
             other = []
         else:
-            summary, other = annotate_dataset(dataset, settings, workers, on_result)
+            summary, other = annotate_dataset(dataset, settings, workers, on_result, timeout_s)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)

@@ -3,88 +3,18 @@
 from __future__ import annotations
 
 import sys
-import time
 
 import click
 
 
 def run_jobs(jobs, payload_base: dict, out, *, workers: int, timeout_s: float, stage: str,
              skip_failed: bool, progress_label: str, target: str = "gcdts.drape.job:drape_task"):
-    """Run drape payloads (in-process, or in the worker pool when ``workers`` > 0), resuming:
-    ids already ``done`` (folder present) are skipped. Appends one manifest record per attempt.
-    Returns (done, failed, skipped) counts. Shared by ``gcdts drape`` and ``gcdts synth``."""
-    from tqdm import tqdm
-
-    from gcdts.dataset.store import open_dataset
-
-    ds = open_dataset(out, create=True, config={k: v for k, v in payload_base.items()
-                                                  if k not in ("out",)}, stage=stage)
-    latest = ds.manifest.latest(stage)
-    todo, skipped = [], 0
-    for job_id, payload in jobs:
-        rec = latest.get(job_id)
-        if rec and rec.get("status") == "done" and ds.sample_dir(job_id).is_dir():
-            skipped += 1
-            continue
-        if rec and rec.get("status") == "failed" and skip_failed:
-            skipped += 1
-            continue
-        todo.append((job_id, payload))
-    done = failed = 0
-    bar = tqdm(total=len(todo), desc=progress_label, unit="garment", file=sys.stderr,
-               disable=not todo)
-
-    def record_result(job_id, ok, value, error, seconds):
-        nonlocal done, failed
-        if ok:
-            done += 1
-            ds.manifest.append(value)
-        else:
-            failed += 1
-            err = dict(error or {})
-            details = err.pop("details", {}) or {}
-            rec = {"id": job_id, "stage": stage, "status": "failed",
-                   "error": {"type": err.get("type", "Error"),
-                             "message": err.get("message", "")},
-                   "seconds": details.pop("seconds", {"total": round(seconds, 3)})}
-            rec.update(details)
-            ds.manifest.append(rec)
-            tqdm.write(f"FAIL {job_id}: {err.get('type')}: {err.get('message')}", file=sys.stderr)
-        bar.set_postfix(done=done, failed=failed)
-        bar.update(1)
-
-    pool_cls = None
-    if workers > 0:
-        try:
-            from gcdts.dataset.executor import WorkerPool, WorkItem
-            pool_cls = WorkerPool
-        except ImportError:
-            tqdm.write("gcdts.dataset.executor not available: draping in-process", file=sys.stderr)
-    if pool_cls is not None:
-        pool = pool_cls(target, workers=workers, items_per_worker=25,
-                        timeout_s=timeout_s, max_rss_mb=6000, log_dir=ds.root / "logs")
-        for r in pool.run([WorkItem(i, p) for i, p in todo]):
-            record_result(r.id, r.ok, r.value, r.error, r.seconds)
-    else:
-        import importlib
-        module, _, attr = target.partition(":")
-        task = getattr(importlib.import_module(module), attr)
-
-        def run_in_process(payload):
-            try:
-                return True, task(payload), None
-            except Exception as exc:     # noqa: BLE001 - every failure is recorded per sample
-                to_dict = getattr(exc, "to_dict", None)
-                err = to_dict() if callable(to_dict) else {"type": type(exc).__name__,
-                                                            "message": str(exc)}
-                return False, None, err
-
-        for job_id, payload in todo:
-            t0 = time.perf_counter()
-            ok, value, error = run_in_process(payload)
-            record_result(job_id, ok, value, error, time.perf_counter() - t0)
-    bar.close()
-    return done, failed, skipped
+    """:func:`gcdts.drape.batch.run_drape_jobs` as (done, failed, skipped) counts: shared by
+    ``gcdts drape`` and ``gcdts synth``."""
+    from gcdts.drape.batch import run_drape_jobs
+    c = run_drape_jobs(jobs, payload_base, out, workers=workers, timeout_s=timeout_s, stage=stage,
+                       skip_failed=skip_failed, progress_label=progress_label, target=target)
+    return c.done, c.failed, c.skipped
 
 
 def parse_solver_set(items) -> dict:

@@ -59,6 +59,8 @@ FAILURE_CLASSES = ("timeout", "oom", "signal", "exit", "error")
 # A SIGKILL the pool did not send is "oom" when the worker's last sampled resident memory was at
 # least this share of its memory limit.
 OOM_NEAR = 0.8
+# Environment variable that carries the parent's log level to the workers.
+LOG_LEVEL_ENV = "GCDTS_WORKER_LOG_LEVEL"
 
 
 @dataclass
@@ -124,6 +126,10 @@ def _set_pdeathsig() -> None:
 
 def _worker_main(target: str, fd_in: int, fd_out: int) -> int:
     _set_pdeathsig()
+    # The parent's log level (``gcdts -v``): the worker's log records go to its log file.
+    level = os.environ.get(LOG_LEVEL_ENV, "")
+    logging.basicConfig(level=int(level) if level.isdigit() else logging.WARNING,
+                        stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
     module, _, attr = target.partition(":")
     out = os.fdopen(fd_out, "w", buffering=1)
     inp = os.fdopen(fd_in, "r")
@@ -220,6 +226,7 @@ class WorkerPool:
         env = dict(os.environ)
         env.update({k: str(v) for k, v in self.env.items()})
         env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        env.setdefault(LOG_LEVEL_ENV, str(logging.getLogger("gcdts").getEffectiveLevel()))
         if self.log_dir is not None:
             Path(self.log_dir).mkdir(parents=True, exist_ok=True)
             logf = open(Path(self.log_dir) / f"worker-{number}.log", "ab")
@@ -356,7 +363,7 @@ class WorkerPool:
                         msg += (f" (resident memory {slot.rss_mb:.0f} MB at the last sample, "
                                 f"limit {self._memory_limit():g} MB: out of memory)")
                 msg += log_hint(slot.number)
-                log.warning("worker %d (pid %d): item %s failed: %s", slot.number,
+                log.info("worker %d (pid %d): item %s failed: %s", slot.number,
                             slot.proc.pid, slot.item.id, msg)
                 yield fail(slot, etype, msg, fclass, **extra)
             elif slot.fatal and queue:
@@ -475,7 +482,7 @@ class WorkerPool:
                             slot.proc.kill()
                             msg = (f"resident memory {rss:.0f} MB passed the limit "
                                    f"{self.kill_rss_mb:g} MB: worker killed")
-                            log.warning("worker %d (pid %d): item %s: %s", slot.number,
+                            log.info("worker %d (pid %d): item %s: %s", slot.number,
                                         slot.proc.pid, slot.item.id, msg)
                             yield fail(slot, "OutOfMemory", msg + log_hint(slot.number), "oom")
                             retire(slot, kill=True)
@@ -483,7 +490,7 @@ class WorkerPool:
                     if slot.item is not None and self.timeout_s and now - slot.started > self.timeout_s:
                         slot.killed = "timeout"
                         slot.proc.kill()
-                        log.warning("worker %d (pid %d): item %s: no result after %g s, killed",
+                        log.info("worker %d (pid %d): item %s: no result after %g s, killed",
                                     slot.number, slot.proc.pid, slot.item.id, self.timeout_s)
                         yield fail(slot, "Timeout", f"no result after {self.timeout_s:g} s: "
                                    "worker killed", "timeout")

@@ -8,6 +8,7 @@ the caller decides (batch commands record it as a failed sample and keep nothing
 
 from __future__ import annotations
 
+import logging
 import time
 from dataclasses import dataclass, field
 
@@ -18,6 +19,8 @@ from gcdts.drape.metrics import BodySDF, DrapeQuality, measure
 from gcdts.errors import GcdtsError, PatternError
 from gcdts.pattern import pattern_edges
 from gcdts.pattern.curves import panel_areas
+
+log = logging.getLogger(__name__)
 
 
 class DrapeError(GcdtsError):
@@ -268,13 +271,17 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
     missed: set[str] = set()
     for k, name in enumerate(names):
         if k > 0 and not (missed & RECIPE_TARGETS[name]):
+            log.debug("recipe %s skipped: it targets none of the gates missed (%s)", name,
+                      ", ".join(sorted(missed)))
             continue
         cfg = NewtonConfig(**{**(overrides or {}), **RECIPES[name]})
+        log.info("drape attempt %d: recipe %s", len(attempts) + 1, name)
         try:
             r = drape_box_mesh(box, body_vertices, body_faces, config=cfg, sdf=sdf,
                                waist_level_cm=waist_level_cm, coarse_cache=coarse_cache)
         except DrapeError as exc:
             # e.g. the 3 cm box mesh of coarse-vbd cannot be triangulated: the next recipe runs
+            log.info("recipe %s raised: %s", name, exc)
             errors.append(exc)
             attempts.append({"recipe": name, "ok": False, "failures": [str(exc)],
                              "failure_kinds": ["other"], "error": True})
@@ -284,6 +291,9 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
                          "failure_kinds": list(r.quality.failure_kinds),
                          "frames": r.solver["frames"], "seconds": r.seconds.get("simulate")})
         results.append((len(attempts) - 1, r))
+        log.info("recipe %s: %s (%d frames, %.1f s)", name,
+                 "every gate passed" if r.ok else "missed " + "; ".join(r.failures),
+                 r.solver["frames"], r.seconds.get("simulate") or 0.0)
         if r.ok:
             break
         missed |= set(r.quality.failure_kinds)

@@ -221,7 +221,8 @@ def render_dataset(garment_roots, out, config: RenderConfig, *, workers=1, threa
         summary = RunSummary(plan=plan)
         for sid, why in plan.blocked.items():
             err = {"type": "DatasetError", "message": why}
-            ds.manifest.append({"id": sid, "stage": STAGE, "status": "failed", "error": err})
+            ds.manifest.append({"id": sid, "stage": STAGE, "status": "failed", "error": err,
+                                "failure_class": "error"})
             summary.failed.append((sid, err))
             if on_result:
                 on_result({"id": sid, "status": "failed", "error": err})
@@ -247,6 +248,7 @@ def render_dataset(garment_roots, out, config: RenderConfig, *, workers=1, threa
                 rec = {"id": res.id, "stage": STAGE, "status": "failed", "source": sources[res.id],
                        "error": {k: res.error.get(k) for k in ("type", "message", "file", "location")
                                  if res.error.get(k) is not None},
+                       "failure_class": res.failure_class,
                        "seconds": {"total": round(res.seconds, 3)},
                        "worker": {"pid": res.pid, "rss_mb": res.rss_mb}}
                 summary.failed.append((res.id, rec["error"]))
