@@ -14,6 +14,8 @@ from collections import Counter, defaultdict
 
 import numpy as np
 
+from gcdts.dataset.executor import FAILURE_CLASSES, failure_class_of
+
 RESERVOIR = 20000
 WORST_K = 6
 
@@ -243,7 +245,9 @@ class ManifestSummary:
                      if isinstance(secs, dict) else secs if isinstance(secs, (int, float)) else None)
             err = rec.get("error") or {}
             latest[(rec["id"], stage)] = (rec.get("status"), total, rec.get("time"),
-                                          (err.get("type"), err.get("message")) if err else None)
+                                          (err.get("type"), err.get("message")) if err else None,
+                                          failure_class_of(rec) if rec.get("status") == "failed"
+                                          else None)
         self.stages: dict[str, Counter] = defaultdict(Counter)
         self.seconds: dict[str, Stat] = defaultdict(Stat)
         self.span: dict[str, list[float]] = {}
@@ -251,7 +255,10 @@ class ManifestSummary:
         # id → [(stage, "type: message")] of every stage whose last attempt failed (all of
         # them: a sample whose folder is still there from an earlier run is an error too)
         self.failed: dict[str, list[tuple[str, str]]] = defaultdict(list)
-        for (sid, stage), (status, total, t, err) in latest.items():
+        # stage → failure class (timeout, oom, signal, exit, error) → samples whose last
+        # attempt failed that way
+        self.classes: dict[str, Counter] = defaultdict(Counter)
+        for (sid, stage), (status, total, t, err, fclass) in latest.items():
             self.stages[stage][status] += 1
             if status == "done":
                 if total is not None:
@@ -261,12 +268,23 @@ class ManifestSummary:
                     self.span[stage] = [min(lo, t), max(hi, t)]
             elif status == "failed":
                 etype, msg = err or ("?", "?")
+                self.classes[stage][fclass] += 1
                 self.failed[sid].append((stage, f"{etype or '?'}: {msg or '?'}"))
                 key = (stage, etype or "?", _reason_key(msg or ""))
                 entry = self.reasons.setdefault(key, [0, []])
                 entry[0] += 1
                 if len(entry[1]) < 5:
                     entry[1].append(sid)
+
+    def class_counts(self) -> dict:
+        """``{"total": {class: n}, "by_stage": {stage: {class: n}}}`` over every class (zeros
+        included, in :data:`FAILURE_CLASSES` order)."""
+        total = Counter()
+        for c in self.classes.values():
+            total.update(c)
+        return {"total": {k: total[k] for k in FAILURE_CLASSES},
+                "by_stage": {st: {k: c[k] for k in FAILURE_CLASSES}
+                             for st, c in sorted(self.classes.items())}}
 
     def throughput(self, stage: str) -> dict:
         s = self.seconds.get(stage)

@@ -3,11 +3,9 @@
 from __future__ import annotations
 
 import json
-import multiprocessing
 import os
 import tempfile
 import time
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -15,6 +13,7 @@ import numpy as np
 
 from gcdts import __version__
 from gcdts.dataset import open_dataset
+from gcdts.dataset.executor import FAILURE_CLASSES, WorkerPool, WorkItem
 from gcdts.dataset.store import DatasetError, sample_garment_texture
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
@@ -22,6 +21,8 @@ from gcdts.qa.checks import check_sample, seam_cue_views
 from gcdts.qa.report import STAT_HEADER, Raw, esc, fmt, img, render_html, stat_rows, table
 from gcdts.qa.thresholds import Thresholds
 
+QA_TARGET = "gcdts.qa.run:check_task"
+QA_TIMEOUT_S = 600.0
 
 # Coverage settings drawn as charts (all of them are in the tables and in qa.json).
 CHART_CATEGORICAL = ("lighting.template", "fabric.set.id", "fabric.set.kind", "fabric.kind", "body.source",
@@ -43,6 +44,14 @@ class QAResult:
         return 1 if self.n_errors else 0
 
 
+def _unreadable(sid: str, why: str) -> dict:
+    """The result of a sample the checker could not check: itself a finding."""
+    return {"id": sid, "flags": [{"check": "qa", "severity": "error",
+            "message": f"QA could not read this sample: {why}"}],
+            "metrics": {}, "topology": {}, "coverage": {}, "views": {}, "values": {},
+            "disk_bytes": 0, "has_views": False}
+
+
 def _check_one(args):
     folder, th, nominal, pfolder = args
     try:
@@ -53,10 +62,35 @@ def _check_one(args):
                            "seam_leak_views": seam_cue_views(pfolder)}
         return r
     except Exception as exc:           # a sample that crashes the checker is itself a finding
-        return {"id": Path(folder).name, "flags": [{"check": "qa", "severity": "error",
-                "message": f"QA could not read this sample: {type(exc).__name__}: {exc}"}],
-                "metrics": {}, "topology": {}, "coverage": {}, "views": {}, "values": {},
-                "disk_bytes": 0, "has_views": False}
+        return _unreadable(Path(folder).name, f"{type(exc).__name__}: {exc}")
+
+
+def check_task(payload: dict) -> dict:
+    """WorkerPool target: one sample's checks (``folder``, ``thresholds``, ``nominal``,
+    ``paired``) → its result."""
+    return _check_one((payload["folder"], Thresholds(**payload["thresholds"]),
+                       payload["nominal"], payload["paired"]))
+
+
+def _check_in_workers(jobs, th: Thresholds, workers: int, log_dir: Path):
+    """The results of ``jobs`` checked in ``workers`` WorkerPool subprocesses, in the order of
+    ``jobs`` (the aggregation's reservoirs and "first seen" duplicates depend on the order): a
+    sample whose worker crashes, hangs or runs out of memory is an unreadable sample, the run
+    goes on."""
+    jobs = list(jobs)
+    items = [WorkItem(str(i), {"folder": f, "thresholds": th.to_dict(), "nominal": nominal,
+                               "paired": pf}) for i, (f, _, nominal, pf) in enumerate(jobs)]
+    pool = WorkerPool(QA_TARGET, workers=workers, items_per_worker=200, timeout_s=QA_TIMEOUT_S,
+                      max_rss_mb=4000, log_dir=log_dir, env={"OMP_NUM_THREADS": 1})
+    pending, nxt = {}, 0
+    for res in pool.run(items):
+        i = int(res.id)
+        pending[i] = res.value if res.ok else _unreadable(
+            Path(jobs[i][0]).name, f"{res.error.get('type')} ({res.failure_class}): "
+                                   f"{res.error.get('message')}")
+        while nxt in pending:
+            yield pending.pop(nxt)
+            nxt += 1
 
 
 def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: Thresholds | None = None,
@@ -91,12 +125,10 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     if progress:
         from tqdm import tqdm
         bar = tqdm(total=len(ids), unit="sample", desc="qa")
-    # "spawn", not fork: forking a process that already runs threads (OpenImageIO, BLAS) can
-    # deadlock the children on locks held at fork time.
-    pool = (ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"))
-            if workers > 1 else None)
+    # More than one worker: subprocesses (WorkerPool), a crash there is one unreadable sample.
+    results = (_check_in_workers(jobs, th, workers, out_dir / "logs") if workers > 1
+               else map(_check_one, jobs))
     try:
-        results = pool.map(_check_one, jobs, chunksize=4) if pool else map(_check_one, jobs)
         for r in results:
             for stage, reason in man.failed.get(r["id"], ()):
                 r["flags"].append({"check": "failed", "severity": "error", "message":
@@ -111,8 +143,6 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
             if bar:
                 bar.update()
     finally:
-        if pool:
-            pool.shutdown()
         if bar:
             bar.close()
         tmp.close()
@@ -165,6 +195,7 @@ def _summary(ds, info, man, agg, th, n_total, n_checked, n_err, n_warn, failed_t
                    "samples_with_errors": n_err, "samples_with_warnings_only": n_warn,
                    "stages": {s: dict(c) for s, c in man.stages.items()}},
         "flags": {f"{c}/{s}": n for (c, s), n in sorted(agg.flag_counts.items())},
+        "failure_classes": man.class_counts(),
         "failures": [{"stage": st, "type": ty, "reason": r, "count": v[0], "examples": v[1]}
                      for (st, ty, r), v in sorted(man.reasons.items(), key=lambda kv: -kv[1][0])],
         "timing": {s: {**man.seconds[s].summary(), **man.throughput(s)} for s in man.stages},
@@ -289,9 +320,13 @@ def _sections(ds, s, man, agg, th, info) -> dict[str, str]:
         ["QA time", f"{s['qa_seconds']:.1f} s"]]) + table(
         [[k.split("/")[0], Raw(f"<span class={'err' if k.endswith('error') else 'warn'}>{k.split('/')[1]}</span>"), n]
          for k, n in s["flags"].items()], ["check", "severity", "samples"])
-    P["failures"] = table(
+    fc = s["failure_classes"]
+    P["failures"] = (table(
+        [[st] + [c[k] for k in FAILURE_CLASSES] for st, c in fc["by_stage"].items()]
+        + [["all stages"] + [fc["total"][k] for k in FAILURE_CLASSES]],
+        ["stage"] + [f"{k}" for k in FAILURE_CLASSES]) + table(
         [[f["stage"], f["type"], f["reason"], f["count"], ", ".join(f["examples"])] for f in s["failures"]],
-        ["stage", "error", "reason (paths and numbers folded)", "samples", "examples"]) \
+        ["stage", "error", "reason (paths and numbers folded)", "samples", "examples"])) \
         if s["failures"] else "<p class=ok>no failed samples in the manifest</p>"
     rows = []
     for stage, t in s["timing"].items():
