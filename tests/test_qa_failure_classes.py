@@ -13,8 +13,7 @@ from pathlib import Path
 
 from gcdts.dataset import Manifest
 from gcdts.dataset.executor import FAILURE_CLASSES
-from gcdts.qa import run
-from gcdts.qa import run_qa
+from gcdts.qa import run, run_qa
 
 
 def crashing_check(payload: dict) -> dict:
