@@ -212,7 +212,7 @@ def _run(task: str, root: Path, items: list[tuple[str, str]], settings: Settings
         source = {sid: item for sid, item in items}
         pool = WorkerPool(TARGET, workers=workers, items_per_worker=ITEMS_PER_WORKER,
                           timeout_s=timeout_s, max_rss_mb=MAX_WORKER_MB,
-                          log_dir=Path(root) / "logs", env={"OMP_NUM_THREADS": 1})
+                          log_dir=Path(root) / "logs")
         for res in pool.run([WorkItem(sid, {**payload, "item": item}) for sid, item in items]):
             if res.ok:
                 take(res.value)

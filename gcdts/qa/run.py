@@ -81,7 +81,7 @@ def _check_in_workers(jobs, th: Thresholds, workers: int, log_dir: Path):
     items = [WorkItem(str(i), {"folder": f, "thresholds": th.to_dict(), "nominal": nominal,
                                "paired": pf}) for i, (f, _, nominal, pf) in enumerate(jobs)]
     pool = WorkerPool(QA_TARGET, workers=workers, items_per_worker=200, timeout_s=QA_TIMEOUT_S,
-                      max_rss_mb=4000, log_dir=log_dir, env={"OMP_NUM_THREADS": 1})
+                      max_rss_mb=4000, log_dir=log_dir)
     pending, nxt = {}, 0
     for res in pool.run(items):
         i = int(res.id)
