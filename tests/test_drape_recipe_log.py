@@ -1,0 +1,34 @@
+"""drape_with_recipes logs each recipe attempt (gcdts.drape.pipeline's module logger, INFO):
+which recipe, whether it passed every gate or which gates it missed; skipped recipes at DEBUG.
+The solver is stood in for (the recipe order and the logging are what is tested)."""
+
+from __future__ import annotations
+
+import logging
+from types import SimpleNamespace
+
+from gcdts.drape import pipeline
+
+
+def test_recipe_attempts_are_logged(monkeypatch, caplog):
+    outcomes = iter([(["seam gap 2.1 cm > 1.0 cm"], ["seam"]), ([], [])])
+
+    def fake_drape(box, bv, bf, config, sdf, waist_level_cm, coarse_cache):
+        failures, kinds = next(outcomes)
+        return SimpleNamespace(ok=not failures, failures=failures,
+                               quality=SimpleNamespace(failure_kinds=kinds),
+                               solver={"frames": 42}, seconds={"simulate": 1.0, "measure": 0.1})
+
+    monkeypatch.setattr(pipeline, "drape_box_mesh", fake_drape)
+    with caplog.at_level(logging.DEBUG, logger="gcdts.drape.pipeline"):
+        r = pipeline.drape_with_recipes(None, None, None, sdf=object(),
+                                        recipes=["coarse-vbd", "soft-vbd", "limited-vbd"])
+    assert r.solver["recipe"] == "limited-vbd"
+    msgs = [(rec.levelno, rec.getMessage()) for rec in caplog.records
+            if rec.name == "gcdts.drape.pipeline"]
+    assert msgs == [
+        (logging.INFO, "drape attempt 1: recipe coarse-vbd"),
+        (logging.INFO, "recipe coarse-vbd: missed seam gap 2.1 cm > 1.0 cm (42 frames, 1.0 s)"),
+        (logging.DEBUG, "recipe soft-vbd skipped: it targets none of the gates missed (seam)"),
+        (logging.INFO, "drape attempt 2: recipe limited-vbd"),
+        (logging.INFO, "recipe limited-vbd: every gate passed (42 frames, 1.0 s)")]
