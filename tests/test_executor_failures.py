@@ -8,6 +8,7 @@ The target below runs in the pool's subprocesses (importable there: the pool pas
 from __future__ import annotations
 
 import json
+import logging
 import os
 import signal
 import sys
@@ -63,6 +64,11 @@ def bad(payload: dict) -> dict:
         _answer_and_die(payload, close_input=True)
     elif do == "answer_then_exit":
         _answer_and_die(payload, close_input=False)
+    elif do == "log":
+        logging.getLogger("gcdts.testing.worker").info("working on %s", payload["id"])
+        logging.getLogger("gcdts.testing.worker").debug("detail of %s", payload["id"])
+    elif do == "not_json":
+        return {"x": object()}
     return {"id": payload["id"], "pid": os.getpid()}
 
 
@@ -123,3 +129,17 @@ def test_failure_class_of_old_records():
                                        "message": "worker process exited with status 3"}}) == "exit"
     assert failure_class_of({"error": {"type": "SampleError", "message": "x"}}) == "error"
     assert failure_class_of({"failure_class": "oom", "error": {"type": "X"}}) == "oom"
+
+
+def test_worker_log_records_reach_the_parent_at_its_level(caplog):
+    """A worker logs at the parent's level; its records are logged again in the parent."""
+    items = [WorkItem("a", {"id": "a", "do": "log"}), WorkItem("b", {"id": "b", "do": "not_json"})]
+    with caplog.at_level(logging.INFO, logger="gcdts"):
+        res = {r.id: r for r in WorkerPool(f"{__name__}:bad", workers=1).run(items)}
+    assert res["a"].ok
+    # a value JSON cannot carry fails its item (class error), the worker goes on
+    assert not res["b"].ok and res["b"].error["type"] == "BadResult"
+    assert res["b"].failure_class == "error" and res["b"].pid == res["a"].pid
+    got = [(r.name, r.levelno, r.getMessage()) for r in caplog.records
+           if r.name == "gcdts.testing.worker"]
+    assert got == [("gcdts.testing.worker", logging.INFO, "[worker 0] working on a")]

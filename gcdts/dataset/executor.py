@@ -33,6 +33,8 @@ How it works:
   (the kernel's OOM killer, a cluster's memory enforcer) counts as ``oom`` when the last sample
   was at least :data:`OOM_NEAR` of the memory limit (``kill_rss_mb``, else ``max_rss_mb``), and
   so does a target raising ``MemoryError``;
+- workers log at the parent's level (``gcdts -v``) into their log file and send each record up
+  the result pipe, where the parent logs it again (``[worker N] ...``) under the same logger;
 - workers die with the parent (``PR_SET_PDEATHSIG`` on Linux, and EOF on their item pipe).
 """
 
@@ -46,6 +48,7 @@ import selectors
 import signal
 import subprocess
 import sys
+import threading
 import time
 import traceback
 from collections import deque
@@ -124,24 +127,57 @@ def _set_pdeathsig() -> None:
             pass
 
 
+class _Protocol:
+    """The worker's result pipe: one JSON object a line, whole lines only (a lock: log records
+    may come from the target's threads)."""
+
+    def __init__(self, fd: int):
+        self.out = os.fdopen(fd, "w", buffering=1)
+        self.lock = threading.Lock()
+
+    def send(self, obj: dict) -> None:
+        line = json.dumps(obj) + "\n"
+        with self.lock:
+            self.out.write(line)
+
+
+class _ForwardHandler(logging.Handler):
+    """The worker's log records, sent to the parent, which logs them as its own (``gcdts -v``
+    shows what workers do: recipe attempts, ...)."""
+
+    def __init__(self, proto: _Protocol, level: int):
+        super().__init__(level)
+        self.proto = proto
+
+    def emit(self, record):
+        try:
+            self.proto.send({"log": {"name": record.name, "level": record.levelno,
+                                     "message": record.getMessage()}})
+        except Exception:          # noqa: BLE001 - logging must never fail an item
+            self.handleError(record)
+
+
 def _worker_main(target: str, fd_in: int, fd_out: int) -> int:
     _set_pdeathsig()
-    # The parent's log level (``gcdts -v``): the worker's log records go to its log file.
-    level = os.environ.get(LOG_LEVEL_ENV, "")
-    logging.basicConfig(level=int(level) if level.isdigit() else logging.WARNING,
-                        stream=sys.stderr, format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    proto = _Protocol(fd_out)
+    # The parent's log level (``gcdts -v``): records go to the worker's log file and to the
+    # parent.
+    env_level = os.environ.get(LOG_LEVEL_ENV, "")
+    level = int(env_level) if env_level.isdigit() else logging.WARNING
+    logging.basicConfig(level=level, stream=sys.stderr,
+                        format="%(asctime)s %(name)s %(levelname)s: %(message)s")
+    logging.getLogger().addHandler(_ForwardHandler(proto, level))
     module, _, attr = target.partition(":")
-    out = os.fdopen(fd_out, "w", buffering=1)
     inp = os.fdopen(fd_in, "r")
     try:
         fn = getattr(importlib.import_module(module), attr)
     except Exception as exc:        # noqa: BLE001 - reported to the parent, which fails the item
-        out.write(json.dumps({"fatal": error_dict(exc)}) + "\n")
+        proto.send({"fatal": error_dict(exc)})
         return 1
-    out.write(json.dumps({"ready": True, "pid": os.getpid()}) + "\n")
+    proto.send({"ready": True, "pid": os.getpid()})
     for line in inp:
         msg = json.loads(line)
-        out.write(json.dumps({"started": msg["id"]}) + "\n")
+        proto.send({"started": msg["id"]})
         t = time.perf_counter()
         try:
             value = fn(msg["payload"])
@@ -152,7 +188,13 @@ def _worker_main(target: str, fd_in: int, fd_out: int) -> int:
         res["rss_mb"] = _rss_mb()
         sys.stdout.flush()
         sys.stderr.flush()
-        out.write(json.dumps(res) + "\n")
+        try:
+            proto.send(res)
+        except (TypeError, ValueError) as exc:     # a value JSON cannot carry: the target's bug
+            proto.send({"id": msg["id"], "ok": False, "seconds": res["seconds"],
+                        "rss_mb": res["rss_mb"],
+                        "error": {"type": "BadResult", "message": f"the result is not JSON: {exc}",
+                                  "text": f"BadResult: the result is not JSON: {exc}"}})
     return 0
 
 
@@ -402,6 +444,12 @@ class WorkerPool:
                 return
             if "fatal" in msg:
                 slot.fatal = msg["fatal"]
+                return
+            if "log" in msg:
+                rec = msg["log"]
+                logging.getLogger(str(rec.get("name", "gcdts"))).log(
+                    int(rec.get("level", logging.INFO)), "[worker %d] %s", slot.number,
+                    rec.get("message", ""))
                 return
             if "started" in msg:
                 if slot.item is not None and msg["started"] == slot.item.id:
