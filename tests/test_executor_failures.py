@@ -143,3 +143,18 @@ def test_worker_log_records_reach_the_parent_at_its_level(caplog):
     got = [(r.name, r.levelno, r.getMessage()) for r in caplog.records
            if r.name == "gcdts.testing.worker"]
     assert got == [("gcdts.testing.worker", logging.INFO, "[worker 0] working on a")]
+
+
+def test_workers_that_die_before_ready_fail_the_items_instead_of_respawning_for_ever(
+        tmp_path, monkeypatch):
+    """A target whose import kills the process (no error to report): after three such deaths in
+    a row the items fail, class ``exit`` with the status."""
+    (tmp_path / "dies_on_import.py").write_text("import os\nos._exit(7)\n")
+    monkeypatch.syspath_prepend(str(tmp_path))          # the pool passes sys.path on
+    items = [WorkItem("a", {}), WorkItem("b", {})]
+    t = time.monotonic()
+    res = {r.id: r for r in WorkerPool("dies_on_import:work", workers=1).run(items)}
+    assert time.monotonic() - t < 30
+    assert sorted(res) == ["a", "b"]
+    assert all(not r.ok and r.failure_class == "exit" and r.error["exit_code"] == 7
+               and r.error["type"] == "WorkerStartFailed" for r in res.values())

@@ -333,7 +333,7 @@ class WorkerPool:
         queue = deque(items)
         slots: dict[int, _Slot] = {}
         requeued: dict[str, int] = {}
-        deaths = [0]                    # workers that died before they were ready
+        deaths = [0]                    # workers in a row that died before they were ready
         sel = selectors.DefaultSelector()
         n_workers = max(1, int(self.workers))
         next_number = 0
@@ -406,7 +406,7 @@ class WorkerPool:
                                 f"limit {self._memory_limit():g} MB: out of memory)")
                 msg += log_hint(slot.number)
                 log.info("worker %d (pid %d): item %s failed: %s", slot.number,
-                            slot.proc.pid, slot.item.id, msg)
+                         slot.proc.pid, slot.item.id, msg)
                 yield fail(slot, etype, msg, fclass, **extra)
             elif slot.fatal and queue:
                 # The target cannot even be imported: fail everything, clearly.
@@ -438,6 +438,7 @@ class WorkerPool:
         def on_line(slot: _Slot, msg: dict) -> Iterator[TaskResult]:
             if "ready" in msg:
                 slot.ready = True
+                deaths[0] = 0               # counts deaths before ready in a row
                 assign(slot)
                 if slot.item is None:
                     self._eof(slot)
@@ -531,7 +532,7 @@ class WorkerPool:
                             msg = (f"resident memory {rss:.0f} MB passed the limit "
                                    f"{self.kill_rss_mb:g} MB: worker killed")
                             log.info("worker %d (pid %d): item %s: %s", slot.number,
-                                        slot.proc.pid, slot.item.id, msg)
+                                     slot.proc.pid, slot.item.id, msg)
                             yield fail(slot, "OutOfMemory", msg + log_hint(slot.number), "oom")
                             retire(slot, kill=True)
                             continue
@@ -539,7 +540,7 @@ class WorkerPool:
                         slot.killed = "timeout"
                         slot.proc.kill()
                         log.info("worker %d (pid %d): item %s: no result after %g s, killed",
-                                    slot.number, slot.proc.pid, slot.item.id, self.timeout_s)
+                                 slot.number, slot.proc.pid, slot.item.id, self.timeout_s)
                         yield fail(slot, "Timeout", f"no result after {self.timeout_s:g} s: "
                                    "worker killed", "timeout")
                         retire(slot, kill=True)
