@@ -26,13 +26,17 @@ def _dataset_seed(root) -> int | None:
 @click.option("--seed", type=int, default=None,
               help="Dataset seed for the patch sampling (default: the one recorded in "
                    "dataset.json, else 0). Each sample derives its own.")
-@click.option("--workers", type=int, default=1, show_default=True, help="Processes.")
+@click.option("--workers", type=int, default=1, show_default=True,
+              help="Worker subprocesses (a crash, a hang or a memory blow-up fails that sample "
+                   "only); 0: in this process.")
+@click.option("--timeout", "timeout_s", type=float, default=900, show_default=True,
+              help="Per-sample time limit in seconds (worker subprocesses only).")
 @click.option("--force", is_flag=True, help="Re-annotate samples that are already current.")
 @click.option("--depth-tol", type=float, default=None,
               help="Visibility: a curve point is visible up to this many metres behind the "
                    "depth map [default: 0.01].")
 @shard_option("annotate")
-def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol, shard):
+def annotate_cmd(dataset, garments, out, seed, workers, timeout_s, force, depth_tol, shard):
     """Write annotation.npz / annotation.json: 3D patches and curves linked to the 2D panels.
 
     \b
@@ -81,10 +85,12 @@ def annotate_cmd(dataset, garments, out, seed, workers, force, depth_tol, shard)
                 from gcdts.dataset import select_shard
                 bar.total = len(select_shard(find_garment_folders(garments), shard,
                                              key=lambda f: f.name))
-            summary = annotate_garments(garments, out, settings, workers, on_result, shard=shard)
+            summary = annotate_garments(garments, out, settings, workers, on_result, timeout_s,
+                                        shard=shard)
             other = []
         else:
-            summary, other = annotate_dataset(dataset, settings, workers, on_result, shard=shard)
+            summary, other = annotate_dataset(dataset, settings, workers, on_result, timeout_s,
+                                              shard=shard)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)
