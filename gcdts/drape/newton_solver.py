@@ -422,4 +422,5 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         # a relaxation runs to max_frames: settled is judged on its last frame
         settled = still
     return SimResult(state0.particle_q.numpy().astype(np.float64), frame,
-                     time.perf_counter() - t_start, settled, speed, history, moving)
+                     time.perf_counter() - t_start, settled, speed, history=history,
+                     non_static=moving)
