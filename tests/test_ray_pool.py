@@ -403,3 +403,37 @@ def test_cycles_render_through_ray_equals_the_local_one(cluster, gcd_sample_dirs
     assert len(_tree_hashes(tmp_path / "ray")) >= 17
     assert [ln["files"] for ln in _done_lines(tmp_path / "ray")] == \
         [ln["files"] for ln in _done_lines(tmp_path / "local")]
+
+
+def test_annotate_and_qa_through_ray_match_the_local_executor(cluster, gcd_sample_dirs, tmp_path):
+    """Every stage's pool comes from make_pool: `gcdts annotate` and `gcdts qa` with
+    `--executor ray --ray-address` write the same annotation bytes and the same QA counts as the
+    local worker pool (mock-rendered GCD samples)."""
+    from click.testing import CliRunner
+
+    from gcdts.cli import main
+    from gcdts.testing.fake_render import fake_rendered_dataset
+    address, _ = cluster
+    ray.shutdown()               # the pools connect to the address themselves, as the CLI does
+    roots = {}
+    for kind in ("local", "ray"):
+        root = tmp_path / kind
+        fake_rendered_dataset(gcd_sample_dirs[1:3], root, size=64)
+        extra = ["--executor", "ray", "--ray-address", address] if kind == "ray" else []
+        r = CliRunner().invoke(main, ["annotate", str(root), "--workers", "2", *extra],
+                               catch_exceptions=False)
+        assert r.exit_code == 0, r.output
+        r = CliRunner().invoke(main, ["qa", str(root), "--workers", "2", *extra],
+                               catch_exceptions=False)
+        assert r.exit_code in (0, 1), r.output
+        roots[kind] = root
+    def ann(root):
+        return {p.relative_to(root).as_posix(): p.read_bytes()
+                for p in sorted((root / "samples").rglob("annotation.*"))}
+    a, b = ann(roots["local"]), ann(roots["ray"])
+    assert len(a) == 4 and a == b
+    qa = [json.loads((roots[k] / "qa" / "qa.json").read_text()) for k in ("local", "ray")]
+    assert qa[0]["counts"] == qa[1]["counts"] and qa[0]["counts"]["samples_checked"] == 2
+    assert qa[0]["flags"] == qa[1]["flags"]
+    r = CliRunner().invoke(main, ["annotate", str(roots["local"]), "--ray-address", address])
+    assert r.exit_code != 0 and "--ray-address needs --executor ray" in r.output

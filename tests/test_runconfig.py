@@ -29,7 +29,7 @@ RENDER_RUNTIME = {"garments", "out", "config_file", "like", "print_config", "wor
                   "items_per_worker", "max_worker_mb", "timeout", "limit", "only", "shard",
                   "retry_failed", "force_config", "executor", "ray_address"}
 DRAPE_RUNTIME = {"inputs", "out", "config_file", "like", "print_config", "limit", "workers",
-                 "timeout_s", "skip_failed", "shard"}
+                 "timeout_s", "skip_failed", "shard", "executor", "ray_address"}
 
 
 def _capture_render(monkeypatch) -> list:

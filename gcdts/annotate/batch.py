@@ -25,7 +25,8 @@ from gcdts.annotate.build import SEED_PURPOSE, AnnotationParams, annotate, input
 from gcdts.annotate.garment import read_gcd_folder, read_rendered_sample
 from gcdts.annotate.store import annotation_is_current, write_annotation
 from gcdts.annotate.views import DEPTH_TOL_M, has_views, read_views, view_files
-from gcdts.dataset.executor import WorkerPool, WorkItem
+from gcdts.dataset.executor import WorkItem
+from gcdts.dataset.pools import make_pool
 from gcdts.dataset.locks import error_record
 from gcdts.dataset.store import check_sample_id, derive_seed, open_dataset, select_shard
 from gcdts.errors import GcdtsError
@@ -183,7 +184,8 @@ def worker_task(payload: dict) -> dict:
 
 
 def _run(task: str, root: Path, items: list[tuple[str, str]], settings: Settings, workers: int,
-         on_result, timeout_s: float | None = TIMEOUT_S) -> Summary:
+         on_result, timeout_s: float | None = TIMEOUT_S, executor: str = "local",
+         ray_address: str | None = None) -> Summary:
     """Annotate ``items`` ((sample id, item) pairs) with ``_TASKS[task]``; one manifest line
     per sample annotated or failed."""
     ds = open_dataset(root)
@@ -203,16 +205,16 @@ def _run(task: str, root: Path, items: list[tuple[str, str]], settings: Settings
                 summary.failed.append({"id": rec["id"], "error": rec["error"]})
         on_result(rec)
 
-    if workers <= 0:
+    if workers <= 0 and executor == "local":
         fn = _TASKS[task]
         for _, item in items:
             take(fn(str(root), item, settings))
     else:
         payload = {"task": task, "root": str(root), "settings": asdict(settings)}
         source = {sid: item for sid, item in items}
-        pool = WorkerPool(TARGET, workers=workers, items_per_worker=ITEMS_PER_WORKER,
-                          timeout_s=timeout_s, max_rss_mb=MAX_WORKER_MB,
-                          log_dir=Path(root) / "logs")
+        pool = make_pool(executor, TARGET, workers=max(workers, 1), items_per_worker=ITEMS_PER_WORKER,
+                         timeout_s=timeout_s, max_rss_mb=MAX_WORKER_MB,
+                         log_dir=Path(root) / "logs", ray_address=ray_address)
         for res in pool.run([WorkItem(sid, {**payload, "item": item}) for sid, item in items]):
             if res.ok:
                 take(res.value)
@@ -237,7 +239,8 @@ def _run(task: str, root: Path, items: list[tuple[str, str]], settings: Settings
 def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, settings: Settings,
                       workers: int = 1, on_result=lambda rec: None,
                       timeout_s: float | None = TIMEOUT_S,
-                      shard: tuple[int, int] | None = None) -> Summary:
+                      shard: tuple[int, int] | None = None, executor: str = "local",
+                      ray_address: str | None = None) -> Summary:
     """Annotate every GCD-format folder under ``garments`` (of ``shard`` i/N: ids = folder
     names) into the dataset ``out`` (created if needed; ``dataset.json`` records the settings
     under ``config.annotate``)."""
@@ -256,7 +259,8 @@ def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, setti
         else:
             first[f.name] = f
             unique.append((f.name, str(f)))
-    summary = _run("garment_folder", Path(out), unique, settings, workers, on_result, timeout_s)
+    summary = _run("garment_folder", Path(out), unique, settings, workers, on_result, timeout_s,
+                   executor, ray_address)
     for rec in dupes:
         ds.manifest.append(rec)
         summary.failed.append({"id": rec["id"], "error": rec["error"]})
@@ -267,7 +271,8 @@ def annotate_garments(garments: str | os.PathLike, out: str | os.PathLike, setti
 def annotate_dataset(root: str | os.PathLike, settings: Settings, workers: int = 1,
                      on_result=lambda rec: None,
                      timeout_s: float | None = TIMEOUT_S,
-                     shard: tuple[int, int] | None = None) -> tuple[Summary, list[str]]:
+                     shard: tuple[int, int] | None = None, executor: str = "local",
+                     ray_address: str | None = None) -> tuple[Summary, list[str]]:
     """Annotate every rendered sample (one holding ``garment.ply``; of ``shard`` i/N only
     when given) of dataset ``root`` in place. Returns the summary and the ids of samples left
     alone because they are not rendered."""
@@ -276,7 +281,7 @@ def annotate_dataset(root: str | os.PathLike, settings: Settings, workers: int =
     rendered = [i for i in ids if (ds.sample_dir(i) / "garment.ply").is_file()]
     other = [i for i in ids if i not in set(rendered)]
     return _run("rendered", Path(root), [(i, i) for i in rendered], settings, workers, on_result,
-                timeout_s), other
+                timeout_s, executor, ray_address), other
 
 
 __all__ = ["Settings", "Summary", "annotate_dataset", "annotate_garments",

@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from gcdts.cli.options import shard_option
+from gcdts.cli.options import check_executor, executor_options, shard_option
 
 
 def _dataset_seed(root) -> int | None:
@@ -36,7 +36,9 @@ def _dataset_seed(root) -> int | None:
               help="Visibility: a curve point is visible up to this many metres behind the "
                    "depth map [default: 0.01].")
 @shard_option("annotate")
-def annotate_cmd(dataset, garments, out, seed, workers, timeout_s, force, depth_tol, shard):
+@executor_options
+def annotate_cmd(dataset, garments, out, seed, workers, timeout_s, force, depth_tol, shard,
+                 executor, ray_address):
     """Write annotation.npz / annotation.json: 3D patches and curves linked to the 2D panels.
 
     \b
@@ -63,6 +65,7 @@ def annotate_cmd(dataset, garments, out, seed, workers, timeout_s, force, depth_
         root = dataset
     if seed is None:
         seed = _dataset_seed(root) or 0
+    check_executor(executor, ray_address)
     settings = Settings(seed=seed, depth_tol=DEPTH_TOL_M if depth_tol is None else depth_tol,
                         force=force)
     bar = None
@@ -86,11 +89,12 @@ def annotate_cmd(dataset, garments, out, seed, workers, timeout_s, force, depth_
                 bar.total = len(select_shard(find_garment_folders(garments), shard,
                                              key=lambda f: f.name))
             summary = annotate_garments(garments, out, settings, workers, on_result, timeout_s,
-                                        shard=shard)
+                                        shard=shard, executor=executor, ray_address=ray_address)
             other = []
         else:
             summary, other = annotate_dataset(dataset, settings, workers, on_result, timeout_s,
-                                              shard=shard)
+                                              shard=shard, executor=executor,
+                                              ray_address=ray_address)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)

@@ -6,16 +6,18 @@ import sys
 
 import click
 
-from gcdts.cli.options import shard_option
+from gcdts.cli.options import check_executor, executor_options, shard_option
 
 
 def run_jobs(jobs, payload_base: dict, out, *, workers: int, timeout_s: float, stage: str,
-             skip_failed: bool, progress_label: str, target: str = "gcdts.drape.job:drape_task"):
+             skip_failed: bool, progress_label: str, target: str = "gcdts.drape.job:drape_task",
+             executor: str = "local", ray_address: str | None = None):
     """:func:`gcdts.drape.batch.run_drape_jobs` as (done, failed, skipped) counts: shared by
     ``gcdts drape`` and ``gcdts synth``."""
     from gcdts.drape.batch import run_drape_jobs
     c = run_drape_jobs(jobs, payload_base, out, workers=workers, timeout_s=timeout_s, stage=stage,
-                       skip_failed=skip_failed, progress_label=progress_label, target=target)
+                       skip_failed=skip_failed, progress_label=progress_label, target=target,
+                       executor=executor, ray_address=ray_address)
     return c.done, c.failed, c.skipped
 
 
@@ -123,11 +125,12 @@ def solver_options(command):
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "
                    "(never under samples/).")
 @shard_option("drape")
+@executor_options
 @solver_options
 @click.pass_context
 def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out, spacing,
               rebuild_boxmesh, limit, workers, timeout_s, max_frames, skip_failed, solver_set,
-              recipes, keep_failed, fallback, shard):
+              recipes, keep_failed, fallback, shard, executor, ray_address):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
     Newton's cloth solvers on the CPU and write GCD-format sample folders.
 
@@ -153,11 +156,13 @@ def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out
     if limit is not None:
         jobs = jobs[:limit]
     jobs = select_shard(jobs, shard, key=lambda j: j.id)
+    check_executor(executor, ray_address)
     base = {"out": str(out), **config.to_dict()}
     payloads = [(j.id, {**j.to_payload(), **base}) for j in jobs]
     done, failed, skipped = run_jobs(payloads, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="drape", skip_failed=skip_failed,
-                                     progress_label="drape")
+                                     progress_label="drape", executor=executor,
+                                     ray_address=ray_address)
     click.echo(f"{len(jobs)} garments: {done} draped, {failed} failed, {skipped} skipped "
                f"(already done{' or failed' if skip_failed else ''})")
     sys.exit(1 if failed else 0)

@@ -20,3 +20,31 @@ def shard_option(what: str):
                         help=f"Job arrays (Slurm, …): {what} only shard I of N (0-based; a stable "
                              "hash of the sample id, the same partition in every stage). "
                              "docs/cluster.md.")
+
+
+def executor_options(command):
+    """``--executor local|ray`` and ``--ray-address``: where a stage's samples run (worker
+    subprocesses here, or one Ray task per sample; gcdts.dataset.pools.make_pool)."""
+    command = click.option("--ray-address", default=None, metavar="HOST:PORT",
+                           help="Ray cluster to run on (its head node, ray://HOST:PORT or auto) "
+                                "[default: start a local Ray instance]; needs --executor ray.")(command)
+    return click.option("--executor", type=click.Choice(["local", "ray"]), default="local",
+                        show_default=True,
+                        help="Where samples run: worker subprocesses here, or one Ray task per "
+                             "sample (a dataset folder every node can write; docs/cluster.md).")(command)
+
+
+def check_executor(executor: str, ray_address: str | None) -> None:
+    """Refuse ``--ray-address`` without ``--executor ray``, a missing Ray and an unreachable
+    address before anything is written (click errors naming the address)."""
+    from gcdts.errors import GcdtsError
+    if ray_address and executor != "ray":
+        raise click.UsageError("--ray-address needs --executor ray")
+    if executor == "ray":
+        from gcdts.dataset.ray_pool import check_reachable, import_ray
+        try:
+            import_ray()
+            if ray_address:
+                check_reachable(ray_address)
+        except GcdtsError as exc:
+            raise click.ClickException(str(exc)) from exc

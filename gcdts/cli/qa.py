@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from gcdts.cli.options import shard_option
+from gcdts.cli.options import check_executor, executor_options, shard_option
 from gcdts.errors import GcdtsError
 
 
@@ -25,7 +25,9 @@ from gcdts.errors import GcdtsError
                    "the seam-cue figure of both modes on the same samples and views, and one "
                    "sample's two renders side by side.")
 @shard_option("check")
-def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired, shard):
+@executor_options
+def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired, shard, executor,
+           ray_address):
     """Check a GCD-TS dataset and write report.html (self-contained) and qa.json.
 
     Counts and failure reasons from the manifest, timing and throughput, topology against the
@@ -39,9 +41,11 @@ def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired, s
     (docs/cluster.md).
     """
     from gcdts.qa import load_thresholds, run_qa
+    check_executor(executor, ray_address)
     try:
         res = run_qa(dataset, out, load_thresholds(thresholds), n_sample, workers, seed,
-                     progress=sys.stderr.isatty(), paired=paired, shard=shard)
+                     progress=sys.stderr.isatty(), paired=paired, shard=shard,
+                     executor=executor, ray_address=ray_address)
     except GcdtsError as exc:
         click.echo(f"error: {exc}", err=True)
         sys.exit(2)

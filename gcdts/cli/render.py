@@ -99,16 +99,8 @@ def render_cmd(ctx, garments, out, config_file, like, print_config, resolution, 
     from gcdts.render.batch import render_dataset
     from gcdts.render.template import TemplateError, load_template
 
-    if ray_address and executor != "ray":
-        raise click.UsageError("--ray-address needs --executor ray")
-    if executor == "ray":
-        from gcdts.dataset.ray_pool import check_reachable, import_ray
-        try:
-            import_ray()
-            if ray_address:
-                check_reachable(ray_address)
-        except GcdtsError as exc:
-            raise click.ClickException(str(exc)) from exc
+    from gcdts.cli.options import check_executor
+    check_executor(executor, ray_address)
     try:
         config = render_config(ctx, ctx.params, config_file=config_file, like=like)
         if print_config:

@@ -7,7 +7,7 @@ import sys
 import click
 
 from gcdts.cli.drape import solver_options
-from gcdts.cli.options import shard_option
+from gcdts.cli.options import check_executor, executor_options, shard_option
 
 
 @click.command("synth")
@@ -30,9 +30,10 @@ from gcdts.cli.options import shard_option
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
 @shard_option("make")
+@executor_options
 @solver_options
 def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
-              keep_failed, solver_set, recipes, fallback, shard):
+              keep_failed, solver_set, recipes, fallback, shard, executor, ray_address):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
     garment program sized from its measurements, draped with Newton's cloth solvers on the CPU and
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
@@ -42,6 +43,7 @@ def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_fram
     from gcdts.dataset import select_shard
     from gcdts.drape.synth_job import sample_ids
 
+    check_executor(executor, ray_address)
     solver = solver_overrides(solver_set, max_frames)
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
             "solver": solver, "keep_failed": keep_failed, "fallback": fallback,
@@ -51,7 +53,8 @@ def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_fram
     done, failed, skipped = run_jobs(jobs, base, out, workers=workers, timeout_s=timeout_s,
                                      stage="synth", skip_failed=skip_failed,
                                      progress_label="synth",
-                                     target="gcdts.drape.synth_job:synth_task")
+                                     target="gcdts.drape.synth_job:synth_task",
+                                     executor=executor, ray_address=ray_address)
     click.echo(f"{len(jobs)} samples" + (f" (shard {shard[0]}/{shard[1]} of {n})" if shard else "")
                + f": {done} made, {failed} failed, {skipped} skipped")
     sys.exit(1 if failed else 0)

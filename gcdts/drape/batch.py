@@ -2,7 +2,8 @@
 what to skip (resume), the worker pool, one manifest line per attempt, the progress bar.
 
 Every payload runs in a :class:`~gcdts.dataset.executor.WorkerPool` subprocess (``workers`` of
-them; 0: in this process, for debugging): a drape that segfaults, hangs past ``timeout_s`` or
+them; 0: in this process, for debugging), or with ``executor="ray"`` as one Ray task
+(:func:`gcdts.dataset.pools.make_pool`): a drape that segfaults, hangs past ``timeout_s`` or
 blows up its memory fails alone, recorded with its ``failure_class``.
 """
 
@@ -14,7 +15,8 @@ import sys
 import time
 from dataclasses import dataclass
 
-from gcdts.dataset.executor import WorkerPool, WorkItem, error_class
+from gcdts.dataset.executor import WorkItem, error_class
+from gcdts.dataset.pools import make_pool
 from gcdts.dataset.store import open_dataset
 
 log = logging.getLogger(__name__)
@@ -62,7 +64,8 @@ def _in_process(target: str, todo):
 
 def run_drape_jobs(jobs, config: dict, out, *, workers: int, timeout_s: float | None, stage: str,
                    skip_failed: bool, progress_label: str,
-                   target: str = DRAPE_TARGET) -> BatchCounts:
+                   target: str = DRAPE_TARGET, executor: str = "local",
+                   ray_address: str | None = None) -> BatchCounts:
     """Run ``jobs`` ((id, payload) pairs) into the dataset ``out`` (created with ``config``
     recorded under ``config.<stage>``), resuming: ids already ``done`` (folder present) are
     skipped, and so are ids that failed before with ``skip_failed``. Appends one manifest record
@@ -84,9 +87,10 @@ def run_drape_jobs(jobs, config: dict, out, *, workers: int, timeout_s: float | 
             todo.append((job_id, payload))
     bar = tqdm(total=len(todo), desc=progress_label, unit="garment", file=sys.stderr,
                disable=not todo)
-    if workers > 0:
-        pool = WorkerPool(target, workers=workers, items_per_worker=ITEMS_PER_WORKER,
-                          timeout_s=timeout_s, max_rss_mb=MAX_WORKER_MB, log_dir=ds.root / "logs")
+    if workers > 0 or executor != "local":
+        pool = make_pool(executor, target, workers=max(workers, 1), items_per_worker=ITEMS_PER_WORKER,
+                         timeout_s=timeout_s, max_rss_mb=MAX_WORKER_MB, log_dir=ds.root / "logs",
+                         ray_address=ray_address)
         results = ((r.id, r.ok, r.value, r.error, r.seconds, r.failure_class)
                    for r in pool.run([WorkItem(i, p) for i, p in todo]))
     else:

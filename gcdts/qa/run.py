@@ -13,7 +13,8 @@ import numpy as np
 
 from gcdts import __version__
 from gcdts.dataset import open_dataset
-from gcdts.dataset.executor import FAILURE_CLASSES, WorkerPool, WorkItem
+from gcdts.dataset.executor import FAILURE_CLASSES, WorkItem
+from gcdts.dataset.pools import make_pool
 from gcdts.dataset.store import DatasetError, sample_garment_texture, select_shard
 from gcdts.qa import pictures
 from gcdts.qa.aggregate import WORST, Aggregator, ManifestSummary
@@ -74,7 +75,8 @@ def check_task(payload: dict) -> dict:
                        payload["nominal"], payload["paired"]))
 
 
-def _check_in_workers(jobs, th: Thresholds, workers: int, log_dir: Path):
+def _check_in_workers(jobs, th: Thresholds, workers: int, log_dir: Path, executor: str = "local",
+                      ray_address: str | None = None):
     """The results of ``jobs`` checked in ``workers`` WorkerPool subprocesses, in the order of
     ``jobs`` (the aggregation's reservoirs and "first seen" duplicates depend on the order): a
     sample whose worker crashes, hangs or runs out of memory is an unreadable sample, the run
@@ -82,8 +84,9 @@ def _check_in_workers(jobs, th: Thresholds, workers: int, log_dir: Path):
     jobs = list(jobs)
     items = [WorkItem(str(i), {"folder": f, "thresholds": th.to_dict(), "nominal": nominal,
                                "paired": pf}) for i, (f, _, nominal, pf) in enumerate(jobs)]
-    pool = WorkerPool(QA_TARGET, workers=workers, items_per_worker=200, timeout_s=QA_TIMEOUT_S,
-                      max_rss_mb=4000, log_dir=log_dir)
+    pool = make_pool(executor, QA_TARGET, workers=workers, items_per_worker=200,
+                     timeout_s=QA_TIMEOUT_S, max_rss_mb=4000, log_dir=log_dir,
+                     ray_address=ray_address)
     pending, nxt = {}, 0
     for res in pool.run(items):
         i = int(res.id)
@@ -97,7 +100,8 @@ def _check_in_workers(jobs, th: Thresholds, workers: int, log_dir: Path):
 
 def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: Thresholds | None = None,
            sample: int | None = None, workers: int = 2, seed: int = 0, progress: bool = False,
-           paired: str | Path | None = None, shard: tuple[int, int] | None = None) -> QAResult:
+           paired: str | Path | None = None, shard: tuple[int, int] | None = None,
+           executor: str = "local", ray_address: str | None = None) -> QAResult:
     """``shard`` (i, N): check and count only the samples (and manifest lines) of that shard
     (``gcdts.dataset.select_shard``); the report goes to ``DATASET/qa-shard-i-of-N`` by default.
 ``paired``: a dataset of the same garments rendered in the other garment texture mode;
@@ -132,7 +136,8 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
         from tqdm import tqdm
         bar = tqdm(total=len(ids), unit="sample", desc="qa")
     # More than one worker: subprocesses (WorkerPool), a crash there is one unreadable sample.
-    results = (_check_in_workers(jobs, th, workers, out_dir / "logs") if workers > 1
+    results = (_check_in_workers(jobs, th, workers, out_dir / "logs", executor, ray_address)
+               if workers > 1 or executor != "local"
                else map(_check_one, jobs))
     try:
         for r in results:
