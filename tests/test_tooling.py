@@ -132,3 +132,15 @@ def test_each_make_bench_line_parses_its_arguments(line, tmp_path):
         bare = subprocess.run([sys.executable, "-c", _PARSE_ONLY, str(REPO / "tools" / script)],
                               capture_output=True, text=True, cwd=REPO, timeout=300)
         assert bare.returncode == 2       # the defect this guards against: no subcommand
+
+
+def test_readme_pictures_exist_and_are_small():
+    """The README shows committed pictures (the demo's), each under 300 KB."""
+    import re
+    readme = (REPO / "README.md").read_text()
+    pics = re.findall(r"!\[[^\]]*\]\(([^)]+)\)", readme)
+    assert pics, "the README shows no picture"
+    for rel in pics:
+        path = REPO / rel
+        assert path.is_file(), rel
+        assert path.stat().st_size < 300 * 1024, (rel, path.stat().st_size)

@@ -34,10 +34,15 @@ def _reweaver(title: str, args: list[str], ok_codes=(0,)) -> int:
     return _stage(title, args, ok_codes, program="reweaver")
 
 
+# --size: garments made, training steps of the cpu-small preset (batch 2: about 0.5 s a step on
+# 2 cores), rendered image size. small is what `make demo` runs (minutes on 2 cores).
+SIZES = {"small": (3, 200, 518), "medium": (12, 800, 518), "large": (48, 3000, 518)}
+
+
 def _model_stages(out: Path, dataset: Path, sample: str, steps: int) -> None:
     run = out / "model"
-    _reweaver("7. model: train reweaver (preset tiny, a smoke run on this small dataset)",
-              ["train", "--data", str(dataset), "--preset", "tiny", "--out", str(run),
+    _reweaver(f"7. model: train reweaver (preset cpu-small, {steps} steps on this small dataset)",
+              ["train", "--data", str(dataset), "--preset", "cpu-small", "--out", str(run),
                "--steps", str(steps), "--set", "optim.batch_size=2", "--train-split", "all",
                "--val-split", "all", "--resume"])
     _reweaver("   evaluate it (the paper's metrics; a smoke run scores near zero)",
@@ -54,17 +59,21 @@ def _model_stages(out: Path, dataset: Path, sample: str, steps: int) -> None:
 @click.command("demo")
 @click.option("--out", default="demo_out", show_default=True, type=click.Path(file_okay=False),
               help="Folder for everything the demo writes.")
-@click.option("--n", "n_garments", default=3, show_default=True,
+@click.option("--size", type=click.Choice(list(SIZES)), default="small", show_default=True,
+              help="How big a run: garments / training steps / image size "
+                   + ", ".join(f"{k} {n}/{t}/{r}" for k, (n, t, r) in SIZES.items())
+                   + " (--n, --train-steps and --resolution override it).")
+@click.option("--n", "n_garments", default=None, type=int,
               help="Built-in garments to make (each draped on a sampled Anny body).")
 @click.option("--seed", default=0, show_default=True, help="Dataset seed.")
-@click.option("--resolution", default=518, show_default=True, help="Image size of the rendered views.")
+@click.option("--resolution", default=None, type=int, help="Image size of the rendered views.")
 @click.option("--workers", default=2, show_default=True, help="Worker processes for draping.")
 @click.option("--until", type=click.Choice(["patterns", "synth", "render", "annotate", "qa", "show",
                                            "model"]),
               default="model", show_default=True, help="Stop after this stage.")
-@click.option("--train-steps", default=60, show_default=True,
-              help="Steps of the model's smoke training run (preset tiny).")
-def demo_cmd(out, n_garments, seed, resolution, workers, until, train_steps):
+@click.option("--train-steps", default=None, type=int,
+              help="Steps of the model's training run (preset cpu-small, batch 2).")
+def demo_cmd(out, size, n_garments, seed, resolution, workers, until, train_steps):
     """Run the whole pipeline on built-in data and say where everything went.
 
     1. inspect + validate the built-in example patterns;
@@ -72,9 +81,11 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until, train_steps):
     3. render: four jittered Cycles views per garment;
     4. annotate: 3D curves/patches linked to the 2D panels, projected into the views;
     5. qa: report.html + qa.json;  6. show: a picture of one sample;
-    7. model: reweaver trains its `tiny` preset on the dataset for a few steps (a smoke run: a
-       model that learns needs hundreds of garments, docs/reweaver.md), evaluates it and
+    7. model: reweaver trains its `cpu-small` preset on the dataset for a few minutes (a model
+       that generalises needs hundreds of garments, docs/reweaver.md), evaluates it and
        predicts a sewing pattern from one sample's four views.
+
+    --size small|medium|large scales the run (garments, training steps).
 
     A garment whose drape misses a quality gate is a failed sample (reported, not kept); the
     demo draws further garments of the same seed until N pass (at most 3N draws) and goes on.
@@ -82,6 +93,12 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until, train_steps):
     """
     from gcdts.describe import describe_path, format_summary
     from gcdts.validation import validate_paths
+    n_default, steps_default, res_default = SIZES[size]
+    n_garments = n_default if n_garments is None else n_garments
+    train_steps = steps_default if train_steps is None else train_steps
+    resolution = res_default if resolution is None else resolution
+    if n_garments < 1 or train_steps < 1 or resolution < 16:
+        raise click.BadParameter("--n and --train-steps must be >= 1, --resolution >= 16")
     out = Path(out)
     specs_dir = out / "patterns"
     specs_dir.mkdir(parents=True, exist_ok=True)
@@ -146,7 +163,7 @@ def demo_cmd(out, n_garments, seed, resolution, workers, until, train_steps):
         summary = out / "predict" / "summary.json"
         spec = json.loads(summary.read_text()).get("specification") if summary.is_file() else None
         what = ("a GarmentCode spec" if spec else
-                "no GarmentCode spec: a 60-step tiny model predicts no exportable panel") + ", USD, picture"
+                f"no GarmentCode spec: the {train_steps}-step model predicts no exportable panel") + ", USD, picture"
         click.echo(f"   model run: {out / 'model'}\n   evaluation: {out / 'eval' / 'metrics.md'}\n"
                    f"   prediction: {out / 'predict'} (summary.json, {what})")
     if qa_code:
