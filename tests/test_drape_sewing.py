@@ -181,6 +181,8 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
                                                                     "sew_frames": 7},
                                         fallback=fallback, sdf=object())
         assert [a["recipe"] for a in r.solver["attempts"]] == tried
+        assert all(a["self_crossings"] == -1 and a["median_body_cm"] == 0.4
+                   for a in r.solver["attempts"])          # each attempt's figures recorded
         assert len(calls) == len(tried) and r.vertices[0, 0] == kept
         assert r.solver["recipe"] == recipe
         assert r.seconds["simulate"] == len(tried) * 1.0

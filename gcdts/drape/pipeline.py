@@ -305,7 +305,13 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
             continue
         attempts.append({"recipe": name, "ok": r.ok, "failures": list(r.failures),
                          "failure_kinds": list(r.quality.failure_kinds),
-                         "frames": r.solver["frames"], "seconds": r.seconds.get("simulate")})
+                         "frames": r.solver["frames"], "seconds": r.seconds.get("simulate"),
+                         # every attempt's figures, so a fallback's effect is on record (e.g.
+                         # the self crossings before and after contact-vbd)
+                         "body_crossings": r.quality.body_crossings,
+                         "self_crossings": r.quality.self_crossings,
+                         "median_body_cm": round(float(r.quality.median_body_cm), 4),
+                         "stretch_ok_fraction": round(float(r.quality.stretch_ok_fraction), 5)})
         results.append((len(attempts) - 1, r))
         if r.ok:
             break
