@@ -76,8 +76,9 @@ def fidelity(args):
     solvers = {"newton": newton, "blender": ["blender"], "both": newton + ["blender"]}[args.solver]
     print(f"# fidelity to GCD's sims ({_load()})\n")
     print("| sample | vertices | solver | Chamfer cm | median vertex cm | p90 vertex cm | "
-          "seconds | seam gap cm | inside % | stretch ok % | median to body cm | gates |")
-    print("|---|---|---|---|---|---|---|---|---|---|---|---|")
+          "seconds | seam gap cm | inside % | stretch ok % | median to body cm | body x | self x | "
+          "gates |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|---|---|---|")
     rows = []
     only = set(args.only.split(",")) if args.only else None
     for d in sorted(Path(args.samples).glob("rand_*")):
@@ -95,8 +96,9 @@ def fidelity(args):
                     float(body.vertices[:, 1].min()))
         print(f"| {d.name} | {len(s.box_vertices)} | GCD's own sim | 0 | 0 | 0 | – | "
               f"{g.seam_gap_cm:.2f} | {100 * g.inside_fraction:.2f} | "
-              f"{100 * g.stretch_ok_fraction:.1f} | {g.median_body_cm:.2f} | "
-              f"{'pass' if g.ok else 'FAIL'} |", flush=True)
+              f"{100 * g.stretch_ok_fraction:.1f} | {g.median_body_cm:.2f} | {g.body_crossings} | "
+              f"{g.self_crossings} | {'pass' if g.ok else 'FAIL: ' + '; '.join(_short(m) for m in g.failures)} |",
+              flush=True)
         for solver in solvers:
             t0 = time.perf_counter()
             if solver.startswith("newton"):
@@ -114,6 +116,7 @@ def fidelity(args):
                   f"{f['median_vertex_cm']:.2f} | {f['p90_vertex_cm']:.2f} | {sec:.0f} | "
                   f"{q.seam_gap_cm:.2f} | {100 * q.inside_fraction:.2f} | "
                   f"{100 * q.stretch_ok_fraction:.1f} | {q.median_body_cm:.2f} | "
+                  f"{q.body_crossings} | {q.self_crossings} | "
                   f"{'pass' if q.ok else 'FAIL: ' + '; '.join(_short(m) for m in q.failures)} |",
                   flush=True)
     print()
@@ -132,7 +135,9 @@ def _short(message: str) -> str:
                      (r"median distance to the body ([\d.]+) cm.*", r"median to body \1 cm"),
                      (r"([\d.]+)% of vertices inside.*", r"inside \1%"),
                      (r"did not settle.*", "not settled"), (r"seam gap ([\d.]+) cm.*", r"seam gap \1"),
-                     (r"garment fell or exploded.*", "fell/exploded")):
+                     (r"garment fell or exploded.*", "fell/exploded"),
+                     (r"(\d+) cloth edges cross the body.*", r"body crossings \1"),
+                     (r"(\d+) cloth self-intersections.*", r"self crossings \1")):
         m = re.sub(pat, rep, m)
     return m
 
@@ -192,17 +197,70 @@ def manifest(args):
                            source=f"tools/bench_drape.py manifest {args.run}: mean seconds per "
                                   f"garment (one core each, failures included) over {len(secs)}, "
                                   f"{len(done)} of {len(recs)} passed; disk = mean sample folder")
-    st = [r["quality"]["stretch_ok_fraction"] for r in recs if "quality" in r]
-    if st:
-        print(f"stretch ok fraction: median {np.median(st):.3f}, p10 {np.percentile(st, 10):.3f}; "
-              f"passing with a 90% stretch gate instead of 95%: "
-              f"{sum(1 for r in recs if 'quality' in r and _passes_except_stretch(r, 0.90))}/{len(recs)}")
+    _acceptance_tables(recs, done, failed)
 
 
-def _passes_except_stretch(rec, threshold):
-    q = rec["quality"]
-    others = [f for f in q.get("failures", []) if "rest length" not in f]
-    return not others and q["stretch_ok_fraction"] >= threshold
+def _pcts(xs) -> str:
+    xs = np.asarray([x for x in xs if x is not None and x >= 0], float)
+    if not len(xs):
+        return "–"
+    return f"{np.median(xs):.0f} / {np.percentile(xs, 90):.0f} / {xs.max():.0f}"
+
+
+def _attempts(rec) -> list[dict]:
+    return (rec.get("solver", {}).get("attempts")
+            or rec.get("error", {}).get("details", {}).get("solver", {}).get("attempts") or [])
+
+
+def _acceptance_tables(recs, done, failed):
+    """Failures by kind, the recorded figures (intersections, distance to the body, stretch) of
+    passed and failed garments, and what the self-contact fallback did."""
+    from gcdts.drape.metrics import MAX_BODY_CROSSINGS, MAX_SELF_CROSSINGS
+    kinds = collections.Counter()
+    for r in failed:
+        q = r.get("quality") or r.get("error", {}).get("details", {}).get("quality") or {}
+        ks = set(q.get("failure_kinds") or ["other"])
+        for k in ks:
+            kinds[k] += 1
+    print("\n| failure kind of the kept attempt (a garment may have several) | garments |\n|---|---|")
+    for k, v in kinds.most_common():
+        print(f"| {k} | {v} |")
+
+    def q_of(r):
+        return r.get("quality") or r.get("error", {}).get("details", {}).get("quality") or {}
+    print(f"\n| garments | n | body crossings p50 / p90 / max | > {MAX_BODY_CROSSINGS} | "
+          f"self crossings p50 / p90 / max | > {MAX_SELF_CROSSINGS} | median to body cm p50 / p90 / max "
+          "| stretch ok p50 |\n|---|---|---|---|---|---|---|---|")
+    for name, rs in (("passed", done), ("failed (kept attempt)", failed), ("all", recs)):
+        qs = [q_of(r) for r in rs]
+        b = [q.get("body_crossings") for q in qs]
+        sc = [q.get("self_crossings") for q in qs]
+        med = np.asarray([q["median_body_cm"] for q in qs if "median_body_cm" in q], float)
+        st = [q["stretch_ok_fraction"] for q in qs if "stretch_ok_fraction" in q]
+        print(f"| {name} | {len(rs)} | {_pcts(b)} | {sum(1 for x in b if x is not None and x > MAX_BODY_CROSSINGS)} "
+              f"| {_pcts(sc)} | {sum(1 for x in sc if x is not None and x > MAX_SELF_CROSSINGS)} | "
+              + (f"{np.median(med):.2f} / {np.percentile(med, 90):.2f} / {med.max():.2f}" if len(med) else "–")
+              + f" | {np.median(st) if st else float('nan'):.3f} |")
+    # the self-contact fallback: self crossings of the attempt before it and its own
+    rows = []
+    for r in recs:
+        atts = _attempts(r)
+        ct = [a for a in atts if a.get("recipe") == "contact-vbd" and "self_crossings" in a]
+        first = [a for a in atts if "self_crossings" in a]
+        if ct and first:
+            rows.append((r["id"], first[0]["self_crossings"], ct[0]["self_crossings"],
+                         ct[0].get("body_crossings"), ct[0].get("ok"), ct[0].get("failure_kinds"),
+                         ct[0].get("seconds"), first[0].get("seconds")))
+    if rows:
+        print("\n| garment (contact-vbd tried) | self before | self after | body after | passed | "
+              "missed | seconds contact-vbd | seconds first attempt |\n|---|---|---|---|---|---|---|---|")
+        for row in rows:
+            print("| " + " | ".join(str(x) for x in row) + " |")
+        before, after = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
+        print(f"\ncontact-vbd on {len(rows)}: self crossings median {np.median(before):.0f} → "
+              f"{np.median(after):.0f}, passed {sum(bool(r[4]) for r in rows)}; time "
+              f"{np.median([r[6] or 0 for r in rows]) / max(1e-9, np.median([r[7] or 0 for r in rows])):.1f}× "
+              "the first attempt's (medians)")
 
 
 def main():
