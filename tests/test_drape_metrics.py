@@ -172,7 +172,7 @@ def test_self_intersection_gate_catches_cloth_passing_through_itself(monkeypatch
     v, f = _icosphere(10.0, 2)
     sdf = BodySDF(v, f)
     a, uva, fa = _grid(11, 1.0, (-5.0, 40.0, -5.0), (1, 0, 0), (0, 0, 1))
-    b, uvb, fb = _grid(11, 1.0, (-5.0, 35.0, 0.3), (1, 0, 0), (0, 1, 0))
+    b, uvb, fb = _grid(11, 1.0, (-5.0, 35.5, 0.3), (1, 0, 0), (0, 1, 0))
 
     def garment(offset):
         pos = np.concatenate([a, b + offset])
