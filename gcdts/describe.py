@@ -57,7 +57,7 @@ def describe_path(path: str | Path) -> dict:
     path = Path(path)
     if path.is_file():
         return {"kind": "spec", **describe_pattern(load_pattern(path))}
-    from gcdts.gcd import find_body_mesh, read_body, read_sample, spec_path_of
+    from gcdts.gcd import check_body, find_body_mesh, read_body, read_sample, spec_path_of
     from gcdts.gcd.sample import SampleError
     spec = spec_path_of(path)
     box = next(iter(path.glob("*_boxmesh.ply")), None)
@@ -71,6 +71,8 @@ def describe_path(path: str | Path) -> dict:
                            "body_sample": m.get("body_sample", "mean_all")}
         return out
     sample = read_sample(path)
+    if sample.sim_path is not None:
+        _ = sample.sim_vertices          # "draped: yes" only for a sim mesh that reads and fits
     out = {"kind": "gcd sample", **describe_pattern(sample.pattern)}
     out["mesh"] = {
         "ply_vertices": int(len(sample.box_vertices)),
@@ -91,6 +93,7 @@ def describe_path(path: str | Path) -> dict:
     body["note"] = note
     if bpath is not None:
         b = read_body(bpath)
+        check_body(b, sample.measurements)
         body.update({"mesh": str(bpath), "vertices": int(len(b.vertices)), "faces": int(len(b.faces)),
                      "has_uv": b.uv is not None, "y_shift_cm": round(b.y_shift_cm, 4),
                      "height_mesh_cm": round(float(np.ptp(b.vertices[:, 1])), 3)})

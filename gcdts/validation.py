@@ -70,21 +70,36 @@ def validate_item(kind: str, path: Path) -> ItemResult:
 
 
 def _validate_sample(folder: Path) -> ItemResult:
-    from gcdts.gcd import find_body_mesh, read_sample
-    from gcdts.gcd.check import check_sample
+    from gcdts.errors import SampleError
+    from gcdts.gcd import check_body, find_body_mesh, read_body, read_sample
+    from gcdts.gcd.check import require_consistent
     sample = read_sample(folder)
-    check = check_sample(sample)
-    errors = [i for i in check.issues if i.severity == "error"]
-    if errors:
-        raise GcdtsError(errors[0].message, file=folder, location=errors[0].location, sample=sample.name)
-    warnings = list(sample.warnings)
-    if sample.sim_path is not None:
-        _ = sample.sim_vertices          # raises when the sim mesh disagrees with the box mesh
-    else:
-        warnings.append("no _sim.ply: garment not draped")
-    body, note = find_body_mesh(sample.folder, sample.measurements)
-    if body is None or "not found" in note:
-        warnings.append(note)
+    try:
+        check = require_consistent(sample)
+        warnings = list(sample.warnings)
+        if sample.sim_path is not None:
+            _ = sample.sim_vertices          # raises when the sim mesh disagrees with the box mesh
+        else:
+            warnings.append("no _sim.ply: garment not draped")
+        stem = sample.pattern.name
+        if sample.measurements_path is None:
+            # GCD_FORMAT: every sample carries the body it was draped on
+            raise SampleError(f"missing {stem}_body_measurements.yaml (which body the garment "
+                              "was draped on)", file=folder)
+        body, note = find_body_mesh(sample.folder, sample.measurements)
+        if body is None or "not found" in note:
+            warnings.append(note)
+        if body is not None:
+            check_body(read_body(body), sample.measurements)
+        texture = folder / f"{stem}_texture.png"
+        if texture.is_file():
+            from gcdts.textures.gcd_style import check_layout
+            from gcdts.textures.library import check_image
+            check_layout(check_image(texture, "garment texture"), sample.uv_scale, file=texture)
+    except GcdtsError as exc:
+        if exc.sample is None:
+            exc.sample = sample.name
+        raise
     metrics = check.to_dict()
     metrics.update(vertices=int(sample.orig_id[-1] + 1), panels=len(sample.panel_names))
     return ItemResult(str(folder), "sample", True, warnings=warnings, metrics=metrics)

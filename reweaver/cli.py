@@ -201,12 +201,14 @@ def predict_cmd(checkpoint, images, out, name, center, scale, drape, body, body_
 @click.option("--preset", "preset_name", default="cpu-small", show_default=True,
               type=click.Choice(["paper", "cpu-small", "tiny"]))
 def check_dataset(dataset, preset_name):
-    """Open DATASET as training would: format version, usable samples per split, and every
-    skipped sample with its reason."""
+    """Open DATASET as training would: format version, usable samples per split, every skipped
+    sample with its reason, and every usable sample's annotation.npz read against its recorded
+    sha256. Exits 1 when any sample is skipped or unreadable."""
     from reweaver.config import preset
     from reweaver.data.dataset import limits_of
-    from reweaver.data.reader import index_dataset
+    from reweaver.data.reader import index_dataset, load_npz
     from reweaver.errors import ReweaverError
+    bad = 0
     try:
         limits = limits_of(preset(preset_name))
         for split in ("train", "val", "test"):
@@ -214,5 +216,15 @@ def check_dataset(dataset, preset_name):
             click.echo(idx.summary())
             for sid, reason in idx.skipped.items():
                 click.echo(f"  skip {sid}: {reason}")
+            bad += len(idx.skipped)
+            for entry in idx.entries:
+                try:
+                    load_npz(entry)
+                except ReweaverError as exc:
+                    click.echo(f"  unreadable {entry.id}: {exc}")
+                    bad += 1
     except ReweaverError as exc:
         _fail(exc)
+    if bad:
+        click.echo(f"{bad} samples skipped or unreadable")
+        sys.exit(1)

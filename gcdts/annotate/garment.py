@@ -85,8 +85,13 @@ def from_gcd_sample(sample) -> Garment:
 
 
 def read_gcd_folder(folder: str | os.PathLike) -> Garment:
+    """A GCD-format folder; its box mesh must match its spec (``gcdts validate``'s check:
+    boundary on the spec curves, stitch t-pairing), else the annotation would be wrong."""
     from gcdts.gcd import read_sample
-    return from_gcd_sample(read_sample(folder))
+    from gcdts.gcd.check import require_consistent
+    sample = read_sample(folder)
+    require_consistent(sample)
+    return from_gcd_sample(sample)
 
 
 def read_rendered_sample(folder: str | os.PathLike) -> Garment:

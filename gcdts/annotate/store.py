@@ -56,11 +56,22 @@ def write_annotation(folder: str | Path, arrays: dict[str, np.ndarray], meta: di
 
 
 def read_annotation(folder: str | Path) -> tuple[dict[str, np.ndarray], dict]:
-    """(arrays, meta) of a sample folder. Never unpickles (``allow_pickle=False``)."""
+    """(arrays, meta) of a sample folder. Never unpickles (``allow_pickle=False``). A missing,
+    torn or non-annotation file raises :class:`AnnotationError` naming it."""
+    from gcdts.annotate.errors import AnnotationError
     folder = Path(folder)
-    meta = json.loads((folder / JSON).read_text())
-    with np.load(folder / NPZ, allow_pickle=False) as z:
-        arrays = {k: z[k] for k in z.files}
+    try:
+        meta = json.loads((folder / JSON).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise AnnotationError(f"unreadable {JSON} ({type(exc).__name__}: {exc})",
+                              file=folder / JSON, sample=folder.name) from None
+    try:
+        with np.load(folder / NPZ, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile) as exc:
+        raise AnnotationError(f"unreadable {NPZ} ({type(exc).__name__}: {exc}): torn or not "
+                              "an annotation; re-run gcdts annotate", file=folder / NPZ,
+                              sample=folder.name) from None
     return arrays, meta
 
 

@@ -44,6 +44,11 @@ def qa_cmd(dataset, out, fail_on, n_sample, thresholds, workers, seed, paired):
                f"{res.n_warnings} with warnings only")
     for k, n in res.summary["flags"].items():
         click.echo(f"  {k}: {n}")
+    for line in res.error_lines:
+        click.echo(f"ERROR {line}")
+    from gcdts.qa.run import ERROR_LINES
+    if len(res.error_lines) >= ERROR_LINES:
+        click.echo(f"(the first {ERROR_LINES} errors; qa.json has them all)")
     sc = res.summary.get("seam_cue", {})
     for mode, d in sc.get("by_mode", {}).items():
         st = d["per_view"]

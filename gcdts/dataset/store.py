@@ -21,6 +21,7 @@ import contextlib
 import fcntl
 import hashlib
 import json
+import logging
 import os
 import re
 import secrets
@@ -32,6 +33,8 @@ from typing import Iterator
 
 from gcdts import __version__
 from gcdts.errors import GcdtsError
+
+log = logging.getLogger(__name__)
 
 FORMAT_VERSION = "1.0"
 VIEWS = ("front", "back", "left", "right")
@@ -118,6 +121,7 @@ class Manifest:
 
     def __init__(self, path: str | os.PathLike):
         self.path = Path(path)
+        self._warned: set[int] = set()      # bad line numbers already logged
 
     def append(self, record: dict) -> None:
         record = {"time": round(time.time(), 3), **record}
@@ -138,11 +142,17 @@ class Manifest:
         if not self.path.exists():
             return
         with open(self.path, "rb") as fh:
-            for raw in fh:
+            for n, raw in enumerate(fh, 1):
                 try:
                     rec = json.loads(raw)
-                except json.JSONDecodeError:
-                    continue            # a torn line from a killed writer
+                except (json.JSONDecodeError, UnicodeDecodeError):
+                    # a torn line from a killed writer (append() starts the next record on a
+                    # new line), or a damaged file: skipped, its sample counts as not done
+                    if raw.strip() and n not in self._warned:
+                        self._warned.add(n)
+                        log.warning("%s: line %d is not JSON (skipped: a writer killed "
+                                    "mid-line, or a damaged file)", self.path, n)
+                    continue
                 if isinstance(rec, dict) and "id" in rec:
                     yield rec
 

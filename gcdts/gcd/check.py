@@ -11,6 +11,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from gcdts.errors import SampleError
 from gcdts.gcd.sample import GcdSample
 from gcdts.pattern import Issue, pattern_edges, project_to_polyline
 
@@ -62,3 +63,17 @@ def check_sample(sample: GcdSample) -> SampleCheck:
             issues.append(Issue("error", f"stitches[{k}]",
                                 f"stitched vertices break the t-pairing rule by {err:.3g}"))
     return SampleCheck(worst_d, worst_t, sample.uv_residual, params, issues)
+
+
+def require_consistent(sample: GcdSample) -> SampleCheck:
+    """:func:`check_sample`, raising :class:`SampleError` on its first error. The issue is a
+    location in the spec (``panels.<name>.edges[k]``, ``stitches[k]``) where the spec and the
+    box mesh disagree, so the error names the spec file."""
+    check = check_sample(sample)
+    errors = [i for i in check.issues if i.severity == "error"]
+    if errors:
+        box = f"{sample.pattern.name}_boxmesh.ply"
+        raise SampleError(f"{errors[0].message} ({box} does not match this spec)",
+                          file=sample.pattern.source or sample.folder,
+                          location=errors[0].location, sample=sample.name)
+    return check

@@ -192,7 +192,7 @@ def _read_sample(folder: Path, name: str) -> GcdSample:
     orig_id = np.concatenate([[0], np.cumsum(~same)])
     if orig_id[-1] + 1 != len(seg_panel):
         raise SampleError(f"PLY has {orig_id[-1] + 1} distinct vertices ({n} with UV copies) but the "
-                          f"segmentation has {len(seg_panel)} lines", file=box_path)
+                          f"segmentation has {len(seg_panel)} lines ({seg_path.name})", file=box_path)
     n_comp, comp = _components(n, box.faces)
     # Each connected component is one panel's UV island; name it by its non-stitch vertices.
     vpanel_seg = seg_panel[orig_id]

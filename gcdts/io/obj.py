@@ -57,6 +57,9 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
         for k, corners in enumerate(f_lines):
             idx = [c.split("/") for c in corners]
             vi = [int(c[0]) for c in idx]
+            if len(vi) < 3:
+                raise MeshError(f"face line {k + 1} has {len(vi)} corner(s), a face needs 3 "
+                                "(file cut short?)", file=path)
             ti = [int(c[1]) if len(c) > 1 and c[1] else 0 for c in idx]
             for j in range(1, len(vi) - 1):
                 faces.append((vi[0], vi[j], vi[j + 1]))

@@ -426,6 +426,28 @@ def _panel_proximity(mesh_path: Path, body_path: Path | None = None):
     return near
 
 
+def read_json_file(path: Path) -> dict:
+    """A sample's JSON file (cameras.json, scene.json) as a dict; :class:`GcdtsError` naming
+    the file when it is torn or not an object."""
+    try:
+        data = json.loads(Path(path).read_text())
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise GcdtsError(f"unreadable {Path(path).name} ({type(exc).__name__}: {exc})",
+                         file=path) from None
+    if not isinstance(data, dict):
+        raise GcdtsError(f"{Path(path).name} is not a JSON object", file=path)
+    return data
+
+
+def read_cameras(folder: Path) -> list[dict]:
+    """The ``views`` list of ``folder/cameras.json`` (GcdtsError naming the file if torn)."""
+    path = Path(folder) / "cameras.json"
+    views = read_json_file(path).get("views")
+    if not isinstance(views, list):
+        raise GcdtsError("cameras.json has no 'views' list", file=path)
+    return views
+
+
 def _view_checks(out, folder: Path, a: dict | None, th: Thresholds) -> set[str]:
     """Image, depth and annotation ↔ render checks of every view; returns the names of the
     views examined (read, whatever they were flagged for)."""
@@ -433,7 +455,7 @@ def _view_checks(out, folder: Path, a: dict | None, th: Thresholds) -> set[str]:
     examined: set[str] = set()
     if not cams_path.is_file():
         return examined
-    cams = json.loads(cams_path.read_text())["views"]
+    cams = read_cameras(folder)
     m = out["metrics"]
     curve_d, patch_ok, patch_vis, leak = [], 0, 0, []
     layered_n, seen_n = 0, 0
@@ -567,12 +589,12 @@ def _coverage(out, folder: Path, nominal_azimuth: dict | None):
     cov = out["coverage"]
     scene_path = folder / "scene.json"
     if scene_path.is_file():
-        scene = json.loads(scene_path.read_text())
+        scene = read_json_file(scene_path)
         cov["scene"] = _flatten(scene, keep=("materials", "lighting", "body", "garment", "render",
                                              "fabric", "light", "world"))
     cams_path = folder / "cameras.json"
     if cams_path.is_file():
-        cams = json.loads(cams_path.read_text())["views"]
+        cams = read_cameras(folder)
         cov["jitter"] = {}
         for c in cams:
             jit = {}
@@ -647,7 +669,9 @@ def check_sample(folder: str | Path, th: Thresholds | None = None,
         try:
             from gcdts.annotate.store import read_annotation
             a, meta = read_annotation(folder)
-        except Exception as exc:      # a corrupt annotation is a finding, not a crash
+        except GcdtsError as exc:     # a corrupt annotation is a finding, not a crash
+            _flag(out, "files", "error", str(exc))
+        except Exception as exc:      # noqa: BLE001 — likewise
             _flag(out, "files", "error", f"annotation unreadable: {type(exc).__name__}: {exc}")
     else:
         _flag(out, "files", "error", "no annotation.npz")
@@ -663,9 +687,15 @@ def check_sample(folder: str | Path, th: Thresholds | None = None,
     examined: set[str] = set()
     try:
         examined = _view_checks(out, folder, a, th)
+    except GcdtsError as exc:
+        _flag(out, "files", "error", str(exc))
     except (KeyError, IndexError, ValueError, TypeError, json.JSONDecodeError) as exc:
         _flag(out, "files", "error", f"views unreadable: {type(exc).__name__}: {exc}")
-    _coverage(out, folder, nominal_azimuth)
+    try:
+        _coverage(out, folder, nominal_azimuth)
+    except GcdtsError as exc:            # torn scene.json / cameras.json
+        if str(exc) not in {f["message"] for f in out["flags"]}:
+            _flag(out, "files", "error", str(exc))
     if out["has_views"] and not any(f["check"] == "files" for f in out["flags"]):
         for v in VIEWS:
             if v not in examined:

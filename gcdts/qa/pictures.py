@@ -6,7 +6,6 @@ Every function returns encoded image bytes, so the report can embed them (self-c
 from __future__ import annotations
 
 import io
-import json
 from pathlib import Path
 
 import numpy as np
@@ -111,7 +110,12 @@ def contact_sheet(folder: str | Path, caption: str = "") -> bytes | None:
     cams_path = folder / "cameras.json"
     if not cams_path.is_file():
         return None
-    cams = json.loads(cams_path.read_text())["views"]
+    from gcdts.errors import GcdtsError
+    from gcdts.qa.checks import read_cameras
+    try:
+        cams = read_cameras(folder)
+    except GcdtsError:
+        return None                      # a torn cameras.json: flagged by the sample's checks
     pix = vis = None
     try:
         from gcdts.annotate.store import read_annotation

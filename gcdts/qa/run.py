@@ -8,7 +8,7 @@ import os
 import tempfile
 import time
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
@@ -30,12 +30,17 @@ CHART_NUMERIC = ("phenotype", "tile_cm", "rotation_deg", "tone_index", "lighting
                  "lighting.exposure", "height", "measurements")
 
 
+ERROR_LINES = 20      # error flags the command line prints (every one is in qa.json)
+
+
 @dataclass
 class QAResult:
     summary: dict
     out_dir: Path
     n_errors: int         # samples with an error flag + failed samples
     n_warnings: int       # samples with a warning flag
+    # "<id>: <check>: <message>" of the first ERROR_LINES error flags (the CLI prints them)
+    error_lines: list[str] = field(default_factory=list)
 
     def exit_code(self, fail_on: str) -> int:
         if fail_on == "warning":
@@ -84,6 +89,7 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     agg = Aggregator(seed)
     tmp = tempfile.NamedTemporaryFile("w", delete=False, dir=out_dir, suffix=".jsonl.tmp")
     n_err = n_warn = 0
+    error_lines: list[str] = []
     ranges, nominal = camera_rig_ranges(info)
     jobs = ((str(ds.sample_dir(i)), th, nominal,
              str(pds.sample_dir(i)) if i in pids else None) for i in ids)
@@ -106,6 +112,9 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
             sev = {f["severity"] for f in r["flags"]}
             n_err += "error" in sev
             n_warn += "warning" in sev and "error" not in sev
+            for f in r["flags"]:
+                if f["severity"] == "error" and len(error_lines) < ERROR_LINES:
+                    error_lines.append(f"{r['id']}: {f['check']}: {f['message']}")
             if r["flags"]:
                 tmp.write(json.dumps({"id": r["id"], "flags": r["flags"], "metrics": r["metrics"]}) + "\n")
             if bar:
@@ -147,7 +156,9 @@ def run_qa(dataset: str | Path, out_dir: str | Path | None = None, thresholds: T
     html_tmp = out_dir / ".report.html.tmp"
     html_tmp.write_text(render_html(summary, parts))
     os.replace(html_tmp, out_dir / "report.html")
-    return QAResult(summary, out_dir, n_err, n_warn)
+    failed_lines = [f"{sid}: failed: the last {stage} attempt failed (manifest.jsonl)"
+                    for sid, stage in failed_stage]
+    return QAResult(summary, out_dir, n_err, n_warn, (failed_lines + error_lines)[:ERROR_LINES])
 
 
 # --------------------------------------------------------------------------------- summary

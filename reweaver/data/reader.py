@@ -109,16 +109,19 @@ def check_version(root: Path) -> dict:
 
 
 def latest_records(manifest: Path) -> dict[tuple[str, str], dict]:
-    """The last manifest line per (id, stage). A torn last line (a writer killed mid-line) is
-    skipped, as gcdts does."""
+    """The last manifest line per (id, stage). A line that is not JSON (a writer killed
+    mid-line, a damaged file) is skipped with a warning naming it, as gcdts does."""
     out: dict[tuple[str, str], dict] = {}
     if not manifest.is_file():
         raise DatasetFormatError("no manifest.jsonl", file=manifest)
     with open(manifest, "rb") as fh:
-        for line in fh:
+        for n, line in enumerate(fh, 1):
             try:
                 rec = json.loads(line)
             except (json.JSONDecodeError, UnicodeDecodeError):
+                if line.strip():
+                    log.warning("%s: line %d is not JSON (skipped: its sample counts as not "
+                                "done)", manifest, n)
                 continue
             if isinstance(rec, dict) and "id" in rec and "stage" in rec:
                 out[(rec["id"], rec["stage"])] = rec
@@ -149,7 +152,7 @@ def read_stats(root: Path) -> dict:
 def _check_sample(root: Path, sid: str, records: dict, limits: Limits) -> Entry | str:
     """An Entry, or the reason the sample is skipped."""
     if "/" in sid or "\\" in sid or sid.startswith(".") or not sid:
-        return f"invalid id: {sid!r} would leave samples/"
+        return f"invalid id in splits.json: {sid!r} would leave samples/"
     folder = root / "samples" / sid
     render = records.get((sid, "render"))
     ann = records.get((sid, "annotate"))
