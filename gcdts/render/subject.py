@@ -95,8 +95,8 @@ def load_subject(folder: str | os.PathLike, body_dirs=()) -> Subject:
     try:
         gs = read_sample(folder)
         if gs.sim_path is None:
-            raise SampleError("no _sim.ply: the garment is not draped (run gcdts drape first)",
-                              file=folder)
+            raise SampleError(f"no {gs.pattern.name}_sim.ply: the garment is not draped (run "
+                              "gcdts drape first)", file=folder)
         sim_m = gs.sim_vertices / 100.0
         # an _apart mesh standing in for a _straight body is reposed when body_dirs hold
         # GarmentCode's template bodies (gcdts.gcd.read_sample_body)

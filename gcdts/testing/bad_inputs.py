@@ -12,8 +12,8 @@ command
   validate's count, the export log, check-dataset's listing),
 - changes nothing it was given as input and no sample written before (their hashes).
 
-Layout of a batch: two good GCD samples (symlinks to the read-only real folders) and one broken
-copy of a third (:data:`BAD`), or a three-sample dataset (the same samples mock-rendered at
+Layout of a batch: copies of a good GCD sample (:data:`GARMENT_GOOD`) and of one to break
+(:data:`BAD`), or a three-sample dataset (the same samples mock-rendered at
 :data:`SIZE`² and annotated) with the broken file in sample :data:`BAD`.
 """
 
@@ -33,6 +33,8 @@ from typing import Callable
 # the three smallest of the five real samples (rand_0AAY3NQH8J has 4x their vertices)
 GOOD = ("rand_0YN1FIW5GU", "rand_3MX8P0MTR6")
 BAD = "rand_2CU0AIB2VI"
+GARMENT_GOOD = GOOD[:1]     # the good sample beside the broken one in garment batches (each
+                            # sample costs validate ~1 s: reading its body)
 SIZE = 48          # mock-render resolution of the dataset cases (at 32² QA flags rand_2CU0AIB2VI)
 REPO = Path(__file__).resolve().parents[2]
 
@@ -90,7 +92,7 @@ class Workspace:
         the batch readers do not follow symlinked folders)."""
         g = where / "garments"
         g.mkdir()
-        for sid in (*GOOD, BAD):
+        for sid in (*GARMENT_GOOD, BAD):
             shutil.copytree(self.samples / sid, g / sid)
             for p in [g / sid, *(g / sid).iterdir()]:
                 p.chmod(0o755 if p.is_dir() else 0o644)
@@ -175,7 +177,7 @@ def _first_panel(spec: dict) -> tuple[str, dict]:
 def _garment_case(ws: Workspace, where: Path, command: str, bad_file: Path, expect: list[str],
                   garments: Path) -> Prepared:
     """The argv of ``command`` over the garment batch ``garments``."""
-    good = list(GOOD)
+    good = list(GARMENT_GOOD)
     out = where / "out"
     if command == "validate":
         argv = ["validate", str(garments)]
@@ -455,26 +457,26 @@ class BadInput:
     name: str                 # kind/what, e.g. "garment/spec_truncated"
     what: str                 # one line: what is broken
     build: Callable[[Workspace, Path, str], Prepared]
-    commands: tuple[str, ...]
+    commands: tuple[str, ...]           # the first: the cheapest that runs a whole batch
     blender: tuple[str, ...] = ()       # commands that need bpy for this input
 
 
 BAD_INPUTS: tuple[BadInput, ...] = (
     BadInput("garment/spec_truncated", "specification JSON cut in half",
-             garment_breaker(_spec_truncated), ("validate", "inspect", "annotate", "render"),
+             garment_breaker(_spec_truncated), ("annotate", "validate", "inspect", "render"),
              ("render",)),
     BadInput("garment/panel_missing_edge", "a panel's last edge removed (open loop)",
-             garment_breaker(_panel_missing_edge), ("validate", "inspect", "annotate")),
+             garment_breaker(_panel_missing_edge), ("annotate", "validate", "inspect")),
     BadInput("garment/panel_self_crossing", "two corners of a panel swapped (bow-tie)",
-             garment_breaker(_panel_self_crossing), ("validate", "annotate")),
+             garment_breaker(_panel_self_crossing), ("annotate", "validate")),
     BadInput("garment/unknown_stitch_panel", "a stitch names a panel that does not exist",
-             garment_breaker(_unknown_stitch_panel), ("validate", "inspect", "annotate")),
+             garment_breaker(_unknown_stitch_panel), ("annotate", "validate", "inspect")),
     BadInput("garment/sim_missing", "the draped mesh _sim.ply missing",
              garment_breaker(_sim_missing), ("annotate", "render"), ("render",)),
     BadInput("garment/sim_truncated", "the draped mesh _sim.ply truncated",
-             garment_breaker(_sim_ply_truncated), ("validate", "inspect", "annotate")),
+             garment_breaker(_sim_ply_truncated), ("annotate", "validate", "inspect")),
     BadInput("garment/segmentation_short", "segmentation 100 lines shorter than the PLY",
-             garment_breaker(_segmentation_short), ("validate", "inspect", "annotate")),
+             garment_breaker(_segmentation_short), ("annotate", "validate", "inspect")),
     BadInput("texture/garment_texture_truncated", "the sample's _texture.png truncated",
              garment_breaker(_garment_texture_truncated), ("validate",)),
     BadInput("texture/garment_texture_wrong_size", "the sample's _texture.png squashed to 1/3",
