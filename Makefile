@@ -44,6 +44,7 @@ bench: $(STAMP)
 	$(PY) tools/bench_drape.py fidelity --solver newton
 	$(PY) tools/bench_train.py --data $(BENCH_OUT)/qa_real/studio
 	$(PY) tools/bench_seam_cue.py --out $(BENCH_OUT)/seam_cue --n-builtin 20 --decompose
+	$(PY) tools/bench_reliability.py --out $(BENCH_OUT)/reliability --kills 2
 
 clean:
 	rm -rf $(VENV) $(DEMO_OUT) $(BENCH_OUT) .pytest_cache

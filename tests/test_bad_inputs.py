@@ -9,11 +9,8 @@ its other commands are ``slow`` (QA renders report plots: ~10 s a case), Cycles 
 
 from __future__ import annotations
 
-import json
-import shutil
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 
