@@ -27,6 +27,8 @@ def _params():
             marks.append(pytest.mark.blender)
         elif c.input.name in seen:
             marks.append(pytest.mark.slow)
+        if c.known_failure:
+            marks.append(pytest.mark.xfail(reason=c.known_failure, strict=True))
         seen.add(c.input.name)
         out.append(pytest.param(c, id=c.id, marks=marks))
     return out

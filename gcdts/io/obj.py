@@ -44,6 +44,12 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
             f_lines.append(line[2:].split())
     if not v_lines:
         raise MeshError("no vertices ('v' lines)", file=path)
+    if len(v_lines[-1].split()) < 3:
+        raise MeshError(f"vertex line {len(v_lines)} has fewer than 3 coordinates (file cut "
+                        "short?)", file=path)
+    if not f_lines:
+        raise MeshError("no faces ('f' lines): not a surface mesh, or the file was cut short",
+                        file=path)
     if not vt_lines and all(len(c) == 3 for c in f_lines):
         return _checked(_trimesh_obj(text, path), None, None, path)
     try:

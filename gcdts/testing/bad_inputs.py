@@ -54,7 +54,7 @@ class Prepared:
     argv: list[str]
     bad_file: Path
     bad_sample: str | None
-    good: list[str]
+    good: list[str] | None                  # None: every sample not failing on bad_file
     expect: list[str]                       # lower-case substrings of the message
     out: Path | None = None                 # the dataset / report / export the command writes
     protected: dict[str, str] = field(default_factory=dict)   # path -> sha256 before the run
@@ -87,12 +87,12 @@ class Workspace:
         d.mkdir(parents=True)
         return d
 
-    def garments(self, where: Path) -> tuple[Path, Path]:
+    def garments(self, where: Path, good=None) -> tuple[Path, Path]:
         """``where/garments``: copies of the good samples and of the one to break (writable;
         the batch readers do not follow symlinked folders)."""
         g = where / "garments"
         g.mkdir()
-        for sid in (*GARMENT_GOOD, BAD):
+        for sid in (*(GARMENT_GOOD if good is None else good), BAD):
             shutil.copytree(self.samples / sid, g / sid)
             for p in [g / sid, *(g / sid).iterdir()]:
                 p.chmod(0o755 if p.is_dir() else 0o644)
@@ -185,9 +185,13 @@ def _garment_case(ws: Workspace, where: Path, command: str, bad_file: Path, expe
         argv, good = ["inspect", str(garments / BAD)], []
     elif command == "annotate":
         argv = ["annotate", "--garments", str(garments), "--out", str(out)]
+    elif command == "drape":
+        # the broken garment alone (a good one would be simulated: minutes)
+        argv, good = ["drape", str(garments / BAD), "--out", str(out), "--timeout", "120"], []
     elif command == "render":
         argv = ["render", "--garments", str(garments), "--out", str(out), "--resolution", "24",
-                "--spp", "2", "--texture-cache", str(ws.root / "_texture_cache")]
+                "--spp", "2", "--garment-texture", "gcd", "--texture-cache",
+                str(ws.root / "_texture_cache")]
     else:
         raise ValueError(command)
     return Prepared("gcdts", argv, bad_file, BAD, good, expect, out, _snapshot(garments))
@@ -280,6 +284,17 @@ def _body_truncated(bad):
     cut = text.index("\nf ", first + (len(text) - first) // 2) + 5   # in a face line half-way
     p.write_text(text[:cut])
     return p, [p.name, "face line"]
+
+
+def _drape_torn_body(ws: Workspace, where: Path, command: str) -> Prepared:
+    """``gcdts drape SPEC --body TORN.obj``: the body OBJ cut in its vertex list."""
+    body = where / "torn_body.obj"
+    text = (ws.data / "garmentcode" / "bodies" / "mean_all.obj").read_text()
+    body.write_text(text[:text.index("\nv ", len(text) // 4) + 9])
+    spec = ws.data / "garmentcode" / "specs" / "flare_skirt_specification.json"
+    out = where / "out"
+    return Prepared("gcdts", ["drape", str(spec), "--body", str(body), "--out", str(out),
+                              "--timeout", "120"], body, None, [], ["cut short"], out, {})
 
 
 def _body_nan(bad):
@@ -450,6 +465,29 @@ def _bad_thresholds(ws: Workspace, where: Path, command: str) -> Prepared:
                     t, None, [], ["no_such_threshold"], where / "out", _snapshot(ds / "samples"))
 
 
+def _torn_user_fabric(ws: Workspace, where: Path, command: str) -> Prepared:
+    """Two user fabric sets, one of them a truncated PNG: the samples that draw it fail naming
+    it, the others render. Which draws which is the dataset seed's choice: with seed 2 one of
+    the three samples draws the torn set (seeds 0 and 1 give all three the same one)."""
+    import numpy as np
+    from PIL import Image
+    fabrics = where / "fabrics"
+    rgb = (np.random.default_rng(0).random((64, 64, 3)) * 255).astype(np.uint8)
+    for name in ("weave", "torn"):
+        (fabrics / name).mkdir(parents=True)
+        Image.fromarray(rgb).save(fabrics / name / f"{name}_Color.png")
+    torn = fabrics / "torn" / "torn_Color.png"
+    _truncate(torn)
+    garments, _ = ws.garments(where, good=GOOD)
+    out = where / "out"
+    argv = ["render", "--garments", str(garments), "--out", str(out), "--resolution", "24",
+            "--spp", "2", "--seed", "2", "--textures", str(fabrics), "--no-builtin-fabrics",
+            "--texture-cache",
+            str(ws.root / "_texture_cache")]
+    return Prepared("gcdts", argv, torn, None, None, ["fabric albedo map"], out,
+                    _snapshot(garments))
+
+
 # ------------------------------------------------------------------------------- the corpus
 
 @dataclass(frozen=True)
@@ -459,12 +497,18 @@ class BadInput:
     build: Callable[[Workspace, Path, str], Prepared]
     commands: tuple[str, ...]           # the first: the cheapest that runs a whole batch
     blender: tuple[str, ...] = ()       # commands that need bpy for this input
+    known: tuple[tuple[str, str], ...] = ()   # (command, why it does not pass yet): xfail
 
+
+# gcdts/cli/drape.py prints "FAIL <id>: <type>: <message>" without the error's file (render
+# appends " [<file>]"); that file belongs to the executor work of issue 17, not to this corpus.
+DRAPE_NO_FILE = "gcdts drape's FAIL line leaves out the error's file (gcdts/cli/drape.py)"
 
 BAD_INPUTS: tuple[BadInput, ...] = (
     BadInput("garment/spec_truncated", "specification JSON cut in half",
-             garment_breaker(_spec_truncated), ("annotate", "validate", "inspect", "render"),
-             ("render",)),
+             garment_breaker(_spec_truncated),
+             ("annotate", "validate", "inspect", "render", "drape"), ("render",),
+             (("drape", DRAPE_NO_FILE),)),
     BadInput("garment/panel_missing_edge", "a panel's last edge removed (open loop)",
              garment_breaker(_panel_missing_edge), ("annotate", "validate", "inspect")),
     BadInput("garment/panel_self_crossing", "two corners of a panel swapped (bow-tie)",
@@ -478,11 +522,15 @@ BAD_INPUTS: tuple[BadInput, ...] = (
     BadInput("garment/segmentation_short", "segmentation 100 lines shorter than the PLY",
              garment_breaker(_segmentation_short), ("annotate", "validate", "inspect")),
     BadInput("texture/garment_texture_truncated", "the sample's _texture.png truncated",
-             garment_breaker(_garment_texture_truncated), ("validate",)),
+             garment_breaker(_garment_texture_truncated), ("validate", "render"), ("render",)),
     BadInput("texture/garment_texture_wrong_size", "the sample's _texture.png squashed to 1/3",
-             garment_breaker(_garment_texture_wrong_size), ("validate",)),
+             garment_breaker(_garment_texture_wrong_size), ("validate", "render"), ("render",)),
+    BadInput("texture/user_fabric_truncated", "a --textures fabric set whose PNG is truncated",
+             _torn_user_fabric, ("render",), ("render",)),
     BadInput("body/obj_truncated", "the body OBJ cut half-way through its faces",
              garment_breaker(_body_truncated), ("validate", "inspect")),
+    BadInput("body/drape_body_truncated", "gcdts drape --body: an OBJ cut in its vertex list",
+             _drape_torn_body, ("drape",), (), (("drape", DRAPE_NO_FILE),)),
     BadInput("body/nan_vertex", "a body vertex is NaN",
              garment_breaker(_body_nan), ("validate", "inspect")),
     BadInput("body/wrong_units", "the body OBJ in cm (GCD body meshes are in metres)",
@@ -534,6 +582,10 @@ class Case:
     def needs_blender(self) -> bool:
         return self.command in self.input.blender
 
+    @property
+    def known_failure(self) -> str | None:
+        return dict(self.input.known).get(self.command)
+
 
 CASES: tuple[Case, ...] = tuple(Case(b, c) for b in BAD_INPUTS for c in b.commands)
 
@@ -566,6 +618,16 @@ def _invoke(program: str, argv: list[str]):
 
 def _good_processed(prep: Prepared, command: str, output: str) -> list[str]:
     """Which of ``prep.good`` the command did not process (its own record of them)."""
+    if prep.good is None and command == "render":
+        # the samples that drew the broken file fail naming it; every other one is rendered
+        from gcdts.dataset import Manifest
+        latest = Manifest(Path(prep.out) / "manifest.jsonl").latest("render")
+        hit = [s for s, r in latest.items() if r.get("status") == "failed"
+               and prep.bad_file.name in json.dumps(r.get("error"))]
+        left = [s for s, r in latest.items() if r.get("status") != "done" and s not in hit]
+        return left + ([] if hit else [f"(no sample drew {prep.bad_file.name}: pick another "
+                                       "seed)"]) + ([] if len(hit) < len(latest) else
+                                                    ["(every sample drew it: pick another seed)"])
     if not prep.good:
         return []
     if command == "validate":

@@ -19,6 +19,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 # Files whose bytes legitimately differ between two runs of the same command on the same inputs:
 # dataset.json records when the dataset was created, manifest.jsonl the time and seconds of every
 # attempt (and an interrupted run has more attempts), logs/ the render workers' own logs.
@@ -122,18 +124,19 @@ def kill_then_resume(name: str, cmd: list[str], out: Path, ref_out: Path,
                      delay_max_s: float = 0.3, resume_cmd: list[str] | None = None,
                      compare: Callable[[Path, Path, KillResume], None] | None = None,
                      cwd=None, env=None, timeout_s: float = 600, log=None) -> KillResume:
-    """Run ``cmd`` (writing ``out``) and kill it ``kills`` times at seeded points (each after
-    a random number of finished units in [done + 1, n_units - 1] plus up to ``delay_max_s``),
-    rerunning it after each kill; then run ``resume_cmd`` (default ``cmd``) to completion and
-    compare ``out`` with ``ref_out`` (an uninterrupted run): :func:`tree_hashes` by default."""
+    """Run ``cmd`` (writing ``out``) and kill it ``kills`` times at seeded points (after
+    distinct random numbers of finished units in [1, n_units - 1], each plus up to
+    ``delay_max_s``), rerunning it (``resume_cmd`` when given) after each kill; then run it to
+    completion and compare ``out`` with ``ref_out`` (an uninterrupted run):
+    :func:`tree_hashes` by default."""
     res = KillResume(name)
-    for _ in range(kills):
+    points = sorted(int(x) for x in rng.choice(np.arange(1, n_units),
+                                               size=min(kills, n_units - 1), replace=False))
+    for after in points:
         done = progress()
-        if done >= n_units - 1:
-            res.notes.append(f"{done} of {n_units} done before kill {len(res.kills) + 1}: "
-                             "no room for another")
-            break
-        after = int(rng.integers(done + 1, n_units))
+        if done >= after:
+            res.notes.append(f"kill point {after}: {done} of {n_units} were done already")
+            continue
         k = run_and_kill(cmd if not res.kills or resume_cmd is None else resume_cmd, progress,
                          after, float(rng.uniform(0.0, delay_max_s)), timeout_s, cwd, env, log)
         res.kills.append(k)
