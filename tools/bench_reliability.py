@@ -56,7 +56,8 @@ def corpus(work: Path, with_blender: bool, log) -> dict:
         out = run_case(case, ws)
         lost = sum(p.startswith(LOST_PREFIXES) for p in out.problems)
         rows.append({"case": case.id, "ok": out.ok, "exit": out.exit_code, "lost": lost,
-                     "seconds": round(out.seconds, 2), "problems": out.problems})
+                     "seconds": round(out.seconds, 2), "problems": out.problems,
+                     "known": case.known_failure})
         print(f"  {'ok  ' if out.ok else 'FAIL'} {case.id} ({out.seconds:.1f} s)", file=log,
               flush=True)
         if not out.ok:
@@ -216,8 +217,11 @@ def main():
     _print_tables(result, args)
     if not args.out:
         shutil.rmtree(work, ignore_errors=True)
+    # exit 1 on a resume that does not match, a lost sample, or a case failing that is not a
+    # known failure (those are counted in the table and named with their reason)
+    rows = result.get("corpus", {}).get("rows", [])
     bad = any(not r["matches"] for r in result.get("kill_resume", [])) or any(
-        r["ok"] is False for r in result.get("corpus", {}).get("rows", []))
+        r["ok"] is False and (not r["known"] or r["lost"]) for r in rows)
     sys.exit(1 if bad else 0)
 
 
@@ -242,7 +246,8 @@ def _print_tables(res: dict, args) -> None:
               f"**{sum(r['lost'] for r in ran)}** | {len(rows) - len(ran)} |")
         bad = [r for r in ran if not r["ok"]]
         for r in bad:
-            print(f"\nFAIL {r['case']}: " + "; ".join(p.splitlines()[0] for p in r["problems"]))
+            print(f"\nFAIL {r['case']}: " + "; ".join(p.splitlines()[0] for p in r["problems"])
+                  + (f" (known: {r['known']})" if r.get("known") else ""))
         print()
     kr = res.get("kill_resume")
     if kr:

@@ -22,7 +22,10 @@ def validate_cmd(paths, report, show_warnings):
     edges or zero-area panels, stitches naming real edges once each, circle radii. Sample folders
     (spec + _boxmesh.ply + _sim_segmentation.txt) additionally: the PLY duplication map against the
     segmentation, panels ↔ mesh islands, exact 2D coordinates, mesh boundary on the spec curves,
-    the stitch t-pairing rule, the sim mesh and the body.
+    the stitch t-pairing rule, the sim mesh, the body measurements (required) and the body mesh
+    (read whole: finite vertices, a face list not cut short, its height against the measured one,
+    which catches a mesh in cm instead of metres), and GCD's <name>_texture.png when present
+    (decoded whole; its aspect against the mesh's UV layout).
 
     Prints one line per failed item with the reason and a summary; exits 1 if any failed.
     """
