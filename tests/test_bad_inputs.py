@@ -97,3 +97,27 @@ def test_the_real_cli_names_a_torn_manifest_line(ws, tmp_path):
     assert r.returncode == 1
     err = r.stderr.lower()
     assert "manifest.jsonl" in err and expect[0] in err, r.stderr
+
+
+def test_the_runner_reports_a_traceback(ws, monkeypatch):
+    """A command that crashes (here: inspect's reader raising a bare RuntimeError) is a crash,
+    not a clear error."""
+    import gcdts.describe
+
+    def boom(path):
+        raise RuntimeError("unexpected")
+    monkeypatch.setattr(gcdts.describe, "describe_path", boom)
+    case = next(c for c in CASES if c.id == "garment/spec_truncated:inspect")
+    out = run_case(case, ws)
+    assert not out.ok
+    assert any(p.startswith("crashed: RuntimeError: unexpected") for p in out.problems)
+
+
+def test_an_obj_without_faces_is_an_error_naming_it(tmp_path):
+    from gcdts.errors import MeshError
+    from gcdts.io import read_obj
+    p = tmp_path / "points.obj"
+    p.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\n")
+    with pytest.raises(MeshError, match="no faces") as err:
+        read_obj(p)
+    assert err.value.file == str(p)

@@ -297,6 +297,13 @@ def _drape_torn_body(ws: Workspace, where: Path, command: str) -> Prepared:
                               "--timeout", "120"], body, None, [], ["cut short"], out, {})
 
 
+def _body_cut_in_vertices(bad):
+    p = _body_path(bad)
+    text = p.read_text()
+    p.write_text(text[:text.index("\nv ", len(text) // 4) + 9])     # inside a vertex line
+    return p, [p.name, "cut short"]
+
+
 def _body_nan(bad):
     p = _body_path(bad)
     lines = p.read_text().splitlines()
@@ -529,6 +536,8 @@ BAD_INPUTS: tuple[BadInput, ...] = (
              _torn_user_fabric, ("render",), ("render",)),
     BadInput("body/obj_truncated", "the body OBJ cut half-way through its faces",
              garment_breaker(_body_truncated), ("validate", "inspect")),
+    BadInput("body/obj_cut_in_vertices", "the body OBJ cut inside its vertex list",
+             garment_breaker(_body_cut_in_vertices), ("validate", "inspect")),
     BadInput("body/drape_body_truncated", "gcdts drape --body: an OBJ cut in its vertex list",
              _drape_torn_body, ("drape",), (), (("drape", DRAPE_NO_FILE),)),
     BadInput("body/nan_vertex", "a body vertex is NaN",
@@ -636,8 +645,9 @@ def _good_processed(prep: Prepared, command: str, output: str) -> list[str]:
         return [] if ok >= len(prep.good) else [f"validate: only {ok} ok"]
     if command in ("annotate", "render"):
         from gcdts.dataset import Manifest
-        root = prep.out if "--out" in prep.argv and command == "annotate" and "--garments" in \
-            prep.argv else (prep.out if command == "render" else Path(prep.argv[1]))
+        # annotate DATASET writes in place; annotate --garments and render write --out
+        root = Path(prep.argv[1]) if command == "annotate" and "--garments" not in prep.argv \
+            else prep.out
         latest = Manifest(Path(root) / "manifest.jsonl").latest(command)
         return [s for s in prep.good if latest.get(s, {}).get("status") != "done"]
     if command == "export":
