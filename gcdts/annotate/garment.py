@@ -85,12 +85,13 @@ def from_gcd_sample(sample) -> Garment:
 
 
 def read_gcd_folder(folder: str | os.PathLike) -> Garment:
-    """A GCD-format folder; its box mesh must match its spec (``gcdts validate``'s check:
-    boundary on the spec curves, stitch t-pairing), else the annotation would be wrong."""
+    """A GCD-format folder; its box mesh must match its spec (``gcdts validate``'s check at a
+    coarser tolerance: boundary on the spec curves, stitch t-pairing), else the annotation
+    would be wrong."""
     from gcdts.gcd import read_sample
-    from gcdts.gcd.check import require_consistent
+    from gcdts.gcd.check import GUARD_SPACING_CM, GUARD_TOL_CM, require_consistent
     sample = read_sample(folder)
-    require_consistent(sample)
+    require_consistent(sample, GUARD_SPACING_CM, GUARD_TOL_CM)
     return from_gcd_sample(sample)
 
 

@@ -17,6 +17,7 @@ from gcdts.pattern import Issue, pattern_edges, project_to_polyline
 
 BOUNDARY_TOL_CM = 0.05
 T_PAIRING_TOL = 0.01
+POLYLINE_CM = 0.05            # spec curves sampled this finely for the boundary distances
 
 
 @dataclass
@@ -32,11 +33,13 @@ class SampleCheck:
                 "uv_residual_cm": self.uv_residual_cm}
 
 
-def check_sample(sample: GcdSample) -> SampleCheck:
-    """Distances of every boundary vertex to its spec edge, and the stitch t-pairing error."""
+def check_sample(sample: GcdSample, spacing_cm: float = POLYLINE_CM,
+                 boundary_tol_cm: float = BOUNDARY_TOL_CM) -> SampleCheck:
+    """Distances of every boundary vertex to its spec edge (the spec's curves as polylines of
+    ``spacing_cm``), and the stitch t-pairing error."""
     chains = sample.edge_chains()
     batch, rows = pattern_edges(sample.pattern)
-    lines = batch.polyline(0.05)
+    lines = batch.polyline(spacing_cm)
     row_of = {r: i for i, r in enumerate(rows)}
     issues: list[Issue] = []
     params = {}
@@ -45,10 +48,10 @@ def check_sample(sample: GcdSample) -> SampleCheck:
         d, s = project_to_polyline(sample.uv2d[chain.vertices], lines[row_of[key]])
         params[key] = (sample.orig_id[chain.vertices], s)
         worst_d = max(worst_d, float(d.max()))
-        if d.max() > BOUNDARY_TOL_CM:
+        if d.max() > boundary_tol_cm:
             issues.append(Issue("error", f"panels.{key[0]}.edges[{key[1]}]",
                                 f"mesh boundary is {d.max():.3g} cm from the spec curve "
-                                f"(tolerance {BOUNDARY_TOL_CM} cm)"))
+                                f"(tolerance {boundary_tol_cm} cm)"))
     worst_t = 0.0
     for k, st in enumerate(sample.pattern.stitches):
         ida, sa = params[(st.a.panel, st.a.edge)]
@@ -65,11 +68,22 @@ def check_sample(sample: GcdSample) -> SampleCheck:
     return SampleCheck(worst_d, worst_t, sample.uv_residual, params, issues)
 
 
-def require_consistent(sample: GcdSample) -> SampleCheck:
+# What ``gcdts annotate`` checks before annotating a GCD folder: a guard against a box mesh that
+# is not its spec's (a 14 cm mismatch from an edited spec was annotated silently before), on a
+# polyline 10× coarser than validate's (the cost grows with boundary vertices × polyline points).
+# Measured on the 5 GCD samples (2026-12-17, load average 6, nice 19): 0.07-1.8 s a sample at
+# 0.05 cm, 0.02-0.17 s at 0.5 cm, which finds them within 0.004 cm (1e-4 cm at 0.05 cm); a
+# 0.5 cm polyline's chord error stays under 0.5 cm for curve radii above 0.07 cm.
+GUARD_SPACING_CM = 0.5
+GUARD_TOL_CM = 0.5
+
+
+def require_consistent(sample: GcdSample, spacing_cm: float = POLYLINE_CM,
+                       boundary_tol_cm: float = BOUNDARY_TOL_CM) -> SampleCheck:
     """:func:`check_sample`, raising :class:`SampleError` on its first error. The issue is a
     location in the spec (``panels.<name>.edges[k]``, ``stitches[k]``) where the spec and the
     box mesh disagree, so the error names the spec file."""
-    check = check_sample(sample)
+    check = check_sample(sample, spacing_cm, boundary_tol_cm)
     errors = [i for i in check.issues if i.severity == "error"]
     if errors:
         box = f"{sample.pattern.name}_boxmesh.ply"
