@@ -15,7 +15,7 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from gcdts.errors import MeshError, SampleError
+from gcdts.errors import SampleError
 from gcdts.io import read_obj
 
 _SAFE_NAME = re.compile(r"^[A-Za-z0-9_.-]+$")
@@ -58,29 +58,17 @@ def read_body(path: str | os.PathLike, *, y_shift: bool = True) -> Body:
 
 
 # A body mesh whose height is off the measured height by more than this factor is in other units
-# (a mesh exported in cm reads 100× too tall) or is another body. GCD's _apart meshes stand
-# 1-3 % lower than their measured height (legs apart).
+# (a mesh exported in cm reads 100× too tall) or is another body. The 5 GCD samples' _apart
+# meshes are 0.996-0.997 of their measured height.
 HEIGHT_FACTOR_TOL = 1.25
-# More vertices than this fraction in no face: the face list was cut short (a torn copy).
-FREE_VERTEX_FRACTION = 0.01
 
 
 def check_body(body: Body, measurements: dict) -> None:
-    """Raise :class:`MeshError` / :class:`SampleError` naming the body file when the mesh cannot
-    be the body the measurements describe: non-finite vertices, a face list cut short (many
-    vertices in no face), a height off the measured ``height`` (cm) by more than
-    :data:`HEIGHT_FACTOR_TOL` (wrong units)."""
+    """Raise :class:`SampleError` naming the body file when the mesh cannot be the body the
+    measurements describe: its height is off the measured ``height`` (cm) by more than
+    :data:`HEIGHT_FACTOR_TOL` (wrong units, another body). A torn or non-finite OBJ is the
+    reader's to refuse (:func:`gcdts.io.read_obj`)."""
     v = np.asarray(body.vertices)
-    bad = ~np.isfinite(v).all(axis=1)
-    if bad.any():
-        raise MeshError(f"{int(bad.sum())} body vertices have non-finite coordinates (first: "
-                        f"vertex {int(np.flatnonzero(bad)[0])})", file=body.path)
-    used = np.zeros(len(v), bool)
-    used[np.asarray(body.faces, np.int64).ravel()] = True
-    free = int((~used).sum())
-    if free > FREE_VERTEX_FRACTION * len(v):
-        raise MeshError(f"{free} of {len(v)} body vertices are in no face (face list cut short?)",
-                        file=body.path)
     height = measurements.get("height")
     if isinstance(height, (int, float)) and height > 0 and len(v):
         tall = float(np.ptp(v[:, 1]))
