@@ -24,9 +24,11 @@ def test_annotate_killed_twice_then_rerun_equals_an_uninterrupted_run(tmp_path, 
     ref = tmp_path / "ref"
     subprocess.run(_annotate(garments, ref), check=True, cwd=REPO, capture_output=True)
     out = tmp_path / "run"
+    # kill points drawn among 1..3 finished samples, at most 20 ms later: at least two samples
+    # (0.03-0.13 s each, docs/benchmarks.md) are still to do, so the kill lands in the run
     r = kill_then_resume("annotate", _annotate(garments, out), out, ref,
-                         done_in_manifest(out, "annotate"), len(gcd_sample_dirs),
-                         np.random.default_rng(17), kills=2, delay_max_s=0.2, cwd=REPO)
+                         done_in_manifest(out, "annotate"), len(gcd_sample_dirs) - 1,
+                         np.random.default_rng(17), kills=2, delay_max_s=0.02, cwd=REPO)
     assert r.kills and r.kills[0].killed, r.notes
     assert 1 <= r.kills[0].units_at_kill < len(gcd_sample_dirs)
     assert r.resume_rc == 0

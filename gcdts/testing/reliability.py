@@ -126,7 +126,7 @@ def kill_then_resume(name: str, cmd: list[str], out: Path, ref_out: Path,
                      cwd=None, env=None, timeout_s: float = 600, log=None) -> KillResume:
     """Run ``cmd`` (writing ``out``) and kill it ``kills`` times at seeded points (after
     distinct random numbers of finished units in [1, n_units - 1], each plus up to
-    ``delay_max_s``), rerunning it (``resume_cmd`` when given) after each kill; then run it to
+    ``delay_max_s``; ``n_units`` may be less than the run's units, to kill early), rerunning it (``resume_cmd`` when given) after each kill; then run it to
     completion and compare ``out`` with ``ref_out`` (an uninterrupted run):
     :func:`tree_hashes` by default."""
     res = KillResume(name)
