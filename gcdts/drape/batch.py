@@ -40,7 +40,8 @@ def failure_record(job_id: str, stage: str, error: dict | None, seconds: float,
     err = dict(error or {})
     details = dict(err.pop("details", {}) or {})
     rec = {"id": job_id, "stage": stage, "status": "failed",
-           "error": {"type": err.get("type", "Error"), "message": err.get("message", "")},
+           "error": {"type": err.get("type", "Error"), "message": err.get("message", ""),
+                     **{k: err[k] for k in ("file", "location") if err.get(k) is not None}},
            "failure_class": failure_class,
            "seconds": details.pop("seconds", {"total": round(seconds, 3)})}
     rec.update(details)
@@ -104,8 +105,10 @@ def run_drape_jobs(jobs, config: dict, out, *, workers: int, timeout_s: float | 
             rec = failure_record(job_id, stage, error, seconds, fclass or "error")
             ds.manifest.append(rec)
             log.info("%s %s failed (%s)", stage, job_id, rec["failure_class"])
-            tqdm.write(f"FAIL {job_id}: {rec['error']['type']}: {rec['error']['message']}",
-                       file=sys.stderr)
+            msg = f"FAIL {job_id}: {rec['error']['type']}: {rec['error']['message']}"
+            if rec["error"].get("file"):
+                msg += f" [{rec['error']['file']}]"        # as render's FAIL line names it
+            tqdm.write(msg, file=sys.stderr)
         bar.set_postfix(done=counts.done, failed=counts.failed)
         bar.update(1)
     bar.close()

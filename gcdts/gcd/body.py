@@ -57,6 +57,28 @@ def read_body(path: str | os.PathLike, *, y_shift: bool = True) -> Body:
     return Body(v, mesh.faces, path, shift, mesh.uv, mesh.face_uv, path.stem)
 
 
+# A body mesh whose height is off the measured height by more than this factor is in other units
+# (a mesh exported in cm reads 100× too tall) or is another body. The 5 GCD samples' _apart
+# meshes are 0.996-0.997 of their measured height.
+HEIGHT_FACTOR_TOL = 1.25
+
+
+def check_body(body: Body, measurements: dict) -> None:
+    """Raise :class:`SampleError` naming the body file when the mesh cannot be the body the
+    measurements describe: its height is off the measured ``height`` (cm) by more than
+    :data:`HEIGHT_FACTOR_TOL` (wrong units, another body). A torn or non-finite OBJ is the
+    reader's to refuse (:func:`gcdts.io.read_obj`)."""
+    v = np.asarray(body.vertices)
+    height = measurements.get("height")
+    if isinstance(height, (int, float)) and height > 0 and len(v):
+        tall = float(np.ptp(v[:, 1]))
+        if not 1.0 / HEIGHT_FACTOR_TOL <= tall / height <= HEIGHT_FACTOR_TOL:
+            hint = (" (a mesh in cm? GCD body meshes are in metres)" if tall > 20 * height else
+                    " (a mesh in other units, or another body?)")
+            raise SampleError(f"body mesh is {tall:.4g} cm tall but the measurements say height "
+                              f"{height:.4g} cm{hint}", file=body.path)
+
+
 def _y_shift(v: np.ndarray) -> float:
     """cm added to y so the body stands on y = 0 (GCD_FORMAT §2.5)."""
     return max(0.0, -float(v[:, 1].min()))

@@ -44,6 +44,12 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
             f_lines.append(line[2:].split())
     if not v_lines:
         raise MeshError("no vertices ('v' lines)", file=path)
+    if len(v_lines[-1].split()) < 3:
+        raise MeshError(f"vertex line {len(v_lines)} has fewer than 3 coordinates (file cut "
+                        "short?)", file=path)
+    if not f_lines:
+        raise MeshError("no faces ('f' lines): not a surface mesh, or the file was cut short",
+                        file=path)
     if not vt_lines and all(len(c) == 3 for c in f_lines):
         return _checked(_trimesh_obj(text, path), None, None, path)
     try:
@@ -57,6 +63,9 @@ def read_obj(path: str | os.PathLike) -> ObjMesh:
         for k, corners in enumerate(f_lines):
             idx = [c.split("/") for c in corners]
             vi = [int(c[0]) for c in idx]
+            if len(vi) < 3:
+                raise MeshError(f"face line {k + 1} has {len(vi)} corner(s), a face needs 3 "
+                                "(file cut short?)", file=path)
             ti = [int(c[1]) if len(c) > 1 and c[1] else 0 for c in idx]
             for j in range(1, len(vi) - 1):
                 faces.append((vi[0], vi[j], vi[j + 1]))
