@@ -16,7 +16,9 @@ def test_recipe_attempts_are_logged(monkeypatch, caplog):
     def fake_drape(box, bv, bf, config, sdf, waist_level_cm, coarse_cache):
         failures, kinds = next(outcomes)
         return SimpleNamespace(ok=not failures, failures=failures,
-                               quality=SimpleNamespace(failure_kinds=kinds),
+                               quality=SimpleNamespace(failure_kinds=kinds, body_crossings=0,
+                                                       self_crossings=0, median_body_cm=0.5,
+                                                       stretch_ok_fraction=1.0),
                                solver={"frames": 42}, seconds={"simulate": 1.0, "measure": 0.1})
 
     monkeypatch.setattr(pipeline, "drape_box_mesh", fake_drape)
