@@ -203,10 +203,13 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   creeping inward when the other recipes stopped hang closer to the body, as GCD's do (a
 #   gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage; GCD's own sim 5.2 cm);
 #   about three times soft-vbd's time.
-# - contact-vbd: coarse-vbd with Style3D's cloth self-collision on in the full-mesh settle (it
-#   shares coarse-vbd's coarse drape). The crossings GCD's self filter counts arise in that
-#   settle (synth_7_00104: coarse drape 0, carried to the full mesh 0, after the settle 843; with
-#   self-collision 5), at about 9x the settle's time on the CPU: the fallback for "self" only.
+# - contact-vbd (not in the default chain; `--recipes` adds it): coarse-vbd with Style3D's cloth
+#   self-collision on in the full-mesh settle (it shares coarse-vbd's coarse drape). The
+#   crossings GCD's self filter counts arise in that settle (synth_7_00104: coarse drape 0,
+#   carried to the full mesh 0, after the settle 843; with self-collision 5), at about 9x the
+#   settle's time on the CPU. On the first GCD designs of the 100 it cut self crossings (2623 ->
+#   15, 6723 -> 163) but pushed cloth through the body (13 -> 57, 29 -> 114 body crossings) and
+#   left 30-33% of the vertices moving at the frame cap: it passed neither (docs/draping.md).
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -223,7 +226,7 @@ RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
 # hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
 # run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
 # (docs/benchmarks.md), at 4-10 min each
-DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "contact-vbd")
+DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
 # counts as "other"). Measured on 100 GCD designs after a failed coarse-vbd attempt
@@ -233,7 +236,7 @@ DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap", "c
 # softer, finer soft-vbd resting ones (5 of 22).
 # Since the resting gate was dropped (issue 16), soft-vbd, snap and hang-vbd, measured on resting
 # failures, are tried for drapes that fell and (soft-vbd, snap: a different start, not yet
-# measured on such failures) for body crossings; "self" goes to contact-vbd.
+# measured on such failures) for body crossings; "self" goes to contact-vbd when it is added.
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "body", "self", "fell", "settle",
                    "other"},
