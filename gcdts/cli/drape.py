@@ -6,7 +6,7 @@ import sys
 
 import click
 
-from gcdts.cli.options import check_executor, executor_options, shard_option
+from gcdts.cli.options import check_executor, executor_options, run_config_options, shard_option
 
 
 def run_jobs(jobs, payload_base: dict, out, *, workers: int, timeout_s: float, stage: str,
@@ -103,14 +103,9 @@ def solver_options(command):
                    "repeatable. Also $GCDTS_BODY_DIRS.")
 @click.option("--out", type=click.Path(file_okay=False),
               help="Output folder: samples/<id>/ GCD-format folders + manifest.jsonl.")
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
-              help="run.toml whose [drape] table sets the drape settings (docs/draping.md); "
-                   "options given here override it.")
-@click.option("--like", type=click.Path(exists=True, file_okay=False), metavar="RUN",
-              help="Drape with the settings the drape output folder RUN records; options given "
-                   "here override them.")
-@click.option("--print-config", is_flag=True,
-              help="Print the effective settings as a run.toml [drape] table and exit.")
+@run_config_options("drape", "docs/draping.md", "RUN",
+                    "Drape with the settings the drape output folder RUN records; options given "
+                    "here override them.")
 @click.option("--spacing", default=1.0, show_default=True, help="Box-mesh edge length, cm.")
 @click.option("--rebuild-boxmesh", is_flag=True,
               help="Triangulate the spec even when a GCD sample folder has its own _boxmesh.ply.")

@@ -48,3 +48,19 @@ def check_executor(executor: str, ray_address: str | None) -> None:
                 check_reachable(ray_address)
         except GcdtsError as exc:
             raise click.ClickException(str(exc)) from exc
+
+
+def run_config_options(table: str, doc: str, like_metavar: str, like_help: str):
+    """``--config run.toml`` (its ``[table]``), ``--like``, ``--print-config``: the settings
+    of a run from a file or a recorded run (gcdts.cli.runconfig), options given overriding."""
+    def deco(command):
+        command = click.option("--print-config", is_flag=True,
+                               help=f"Print the effective settings as a run.toml [{table}] table "
+                                    "and exit.")(command)
+        command = click.option("--like", type=click.Path(exists=True, file_okay=False),
+                               metavar=like_metavar, help=like_help)(command)
+        return click.option("--config", "config_file",
+                            type=click.Path(exists=True, dir_okay=False),
+                            help=f"run.toml whose [{table}] table sets the {table} settings "
+                                 f"({doc}); options given here override it.")(command)
+    return deco

@@ -7,6 +7,7 @@ import time
 
 import click
 
+from gcdts.cli.options import run_config_options
 from gcdts.render.config import GARMENT_TEXTURES
 
 
@@ -15,14 +16,9 @@ from gcdts.render.config import GARMENT_TEXTURES
               type=click.Path(exists=True, file_okay=False),
               help="Folder of GCD-format garment folders (or one such folder); repeatable.")
 @click.option("--out", type=click.Path(file_okay=False), help="Dataset folder.")
-@click.option("--config", "config_file", type=click.Path(exists=True, dir_okay=False),
-              help="run.toml whose [render] table sets the render settings (docs/render.md); "
-                   "options given here override it.")
-@click.option("--like", type=click.Path(exists=True, file_okay=False), metavar="DATASET",
-              help="Render with the settings DATASET records (its dataset.json); options given "
-                   "here override them.")
-@click.option("--print-config", is_flag=True,
-              help="Print the effective settings as a run.toml [render] table and exit.")
+@run_config_options("render", "docs/render.md", "DATASET",
+                    "Render with the settings DATASET records (its dataset.json); options given "
+                    "here override them.")
 @click.option("--resolution", type=int, default=518, show_default=True, help="Image size N (N×N).")
 @click.option("--quality", type=click.Choice(["fast", "balanced", "blenderproc", "reference"]),
               default="fast", show_default=True, help="Cycles settings preset (docs/render.md).")

@@ -82,14 +82,8 @@ def import_ray():
 # ------------------------------------------------------------------------------ the task (remote)
 
 def _rss_mb() -> float | None:
-    try:
-        with open("/proc/self/status") as fh:
-            for line in fh:
-                if line.startswith("VmRSS:"):
-                    return int(line.split()[1]) / 1024.0
-    except OSError:
-        return None
-    return None
+    from gcdts.dataset.executor import _rss_mb as rss
+    return rss("self")
 
 
 def _item_task(target: str, item_id: str, payload_json: str, log_dir: str | None,

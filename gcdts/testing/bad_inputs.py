@@ -101,13 +101,13 @@ class Workspace:
     def base_dataset(self) -> Path:
         if self._base is None:
             from gcdts.annotate.batch import Settings, annotate_dataset
-            from gcdts.testing.fake_render import fake_rendered_dataset
+            from gcdts.testing.fake_render import fake_rendered_dataset, write_stats
             base = self.root / "_base" / "ds"
             fake_rendered_dataset([self.samples / s for s in (*GOOD, BAD)], base, size=SIZE)
             summary, _ = annotate_dataset(base, Settings(seed=0))
             if summary.failed:
                 raise RuntimeError(f"base dataset: annotate failed {summary.failed}")
-            _write_stats(base)
+            write_stats(base)
             self._base = base
         return self._base
 
@@ -115,24 +115,6 @@ class Workspace:
         ds = where / "ds"
         shutil.copytree(self.base_dataset(), ds, symlinks=True)
         return ds
-
-
-def _write_stats(root: Path) -> None:
-    """stats.json over every view (the mock renderer writes none; reweaver needs it)."""
-    import numpy as np
-    from PIL import Image
-    s, sq, n = np.zeros(3), np.zeros(3), 0
-    for png in sorted(root.glob("samples/*/views/*.png")):
-        if png.name.endswith("_panels.png"):
-            continue
-        a = np.asarray(Image.open(png).convert("RGB"), dtype=np.float64) / 255.0
-        s += a.reshape(-1, 3).sum(0)
-        sq += (a.reshape(-1, 3) ** 2).sum(0)
-        n += a.shape[0] * a.shape[1]
-    mean = s / n
-    std = np.sqrt(np.maximum(sq / n - mean ** 2, 1e-12))
-    (root / "stats.json").write_text(json.dumps({"computed_over": "all", "mean": mean.tolist(),
-                                                 "std": std.tolist()}))
 
 
 def _sha(path: Path) -> str:

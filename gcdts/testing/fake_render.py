@@ -142,3 +142,22 @@ def fake_rendered_dataset(garment_folders, root: str | Path, size: int = 96,
         ds.manifest.append(rec)
     ds.write_splits()
     return ds.root
+
+
+def write_stats(root: Path) -> None:
+    """stats.json over every view of a mock-rendered dataset (the mock renderer writes none;
+    reweaver needs it)."""
+    import numpy as np
+    from PIL import Image
+    s, sq, n = np.zeros(3), np.zeros(3), 0
+    for png in sorted(root.glob("samples/*/views/*.png")):
+        if png.name.endswith("_panels.png"):
+            continue
+        a = np.asarray(Image.open(png).convert("RGB"), dtype=np.float64) / 255.0
+        s += a.reshape(-1, 3).sum(0)
+        sq += (a.reshape(-1, 3) ** 2).sum(0)
+        n += a.shape[0] * a.shape[1]
+    mean = s / n
+    std = np.sqrt(np.maximum(sq / n - mean ** 2, 1e-12))
+    (root / "stats.json").write_text(json.dumps({"computed_over": "all", "mean": mean.tolist(),
+                                                 "std": std.tolist()}))
