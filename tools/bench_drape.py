@@ -151,9 +151,11 @@ def manifest(args):
           f"({100 * len(done) / max(1, len(recs)):.0f}%), {len(failed)} failed\n")
     reasons = collections.Counter()
     for r in failed:
+        q = r.get("quality") or r.get("error", {}).get("details", {}).get("quality") or {}
         msg = r.get("error", {}).get("message", "")
         msg = msg.replace("quality gates missed: ", "")
-        for part in msg.split("; "):
+        # one reason per missed gate (a message may itself hold "; ")
+        for part in (q.get("failures") or msg.split("; ")):
             if part.startswith("p5") or part.startswith("p95"):
                 continue
             reasons[re.sub(r"[\d.]+", "#", _short(part))] += 1
