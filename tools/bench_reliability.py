@@ -112,13 +112,12 @@ TRAIN_TIMED = ("time", "samples_per_s")
 
 def kill_train(work: Path, samples: list[Path], args, rng, log) -> KillResume:
     from gcdts.annotate.batch import Settings, annotate_dataset
-    from gcdts.testing.bad_inputs import _write_stats
-    from gcdts.testing.fake_render import fake_rendered_dataset
+    from gcdts.testing.fake_render import fake_rendered_dataset, write_stats
     data = work / "train_data"
     fake_rendered_dataset(samples, data, size=56)
     summary, _ = annotate_dataset(data, Settings(seed=args.seed))
     assert not summary.failed, summary.failed
-    _write_stats(data)
+    write_stats(data)
     steps = args.train_steps
 
     def cmd(out, *extra):
