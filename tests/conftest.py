@@ -84,7 +84,8 @@ def tiny_dataset(tmp_path_factory, gcd_sample_dirs) -> Path:
 def rendered8(tmp_path_factory, gcd_sample_dirs) -> Path:
     """Eight garments rendered with Blender at 56² and annotated: the five GCD samples and three
     built-in garments draped on Anny bodies (``gcdts synth``, seed 0, further draws until three
-    pass, as ``gcdts demo`` does)."""
+    pass, as ``gcdts demo`` does; first recipe only: the fallbacks rescue none of these draws and
+    cost minutes)."""
     import subprocess
     import sys
     pytest.importorskip("bpy")
@@ -96,7 +97,7 @@ def rendered8(tmp_path_factory, gcd_sample_dirs) -> Path:
         want = 3 - len(made)
         subprocess.run([sys.executable, "-m", "gcdts", "synth", "--n", str(want), "--start",
                         str(drawn), "--seed", "0", "--out", str(garments), "--workers", "2",
-                        "--skip-failed"], check=False)
+                        "--skip-failed", "--no-fallback"], check=False)
         drawn += want
         made = sorted(p for p in (garments / "samples").iterdir() if p.is_dir()) \
             if (garments / "samples").is_dir() else []

@@ -20,5 +20,6 @@ def import_bpy():
         import bpy  # noqa: F401
     except ImportError as exc:          # pragma: no cover - depends on the environment
         raise BlenderError("bpy (Blender as a Python module) is not installed: "
-                           "pip install bpy==5.0.1 (Python 3.11), or `pip install gcdts[blender]`") from exc
+                           "pip install bpy==5.0.1 (Python 3.11), or `pip install gcdts[blender]` "
+                           f"(import bpy: {type(exc).__name__}: {exc})") from exc
     return bpy
