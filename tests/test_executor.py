@@ -39,6 +39,9 @@ def work(payload: dict) -> dict:
     if do == "noisy":
         print("garbage on stdout {not json")
         os.write(1, b"\n{\"id\": \"fake\"}\n")
+    if do == "bpy":
+        import bpy
+        return {"blender": list(bpy.app.version)}
     return {"x2": payload.get("x", 0) * 2, "pid": os.getpid()}
 
 
@@ -119,3 +122,40 @@ def test_an_unimportable_target_fails_every_item_clearly():
 @pytest.mark.parametrize("n", [0])
 def test_no_items_no_workers(n):
     assert list(WorkerPool(f"{__name__}:work").run([])) == []
+
+
+def test_child_pythonpath_drops_the_script_folders_an_import_of_bpy_adds(tmp_path, monkeypatch):
+    """The defect: after ``import bpy`` in the parent, sys.path holds bpy/5.0/scripts/modules,
+    whose pure-Python bpy package shadowed the real module in every worker started later."""
+    import sys
+
+    from gcdts.dataset.executor import child_pythonpath
+    pkg = tmp_path / "site" / "bpy"
+    (pkg / "5.0" / "scripts" / "modules").mkdir(parents=True)
+    (pkg / "5.0" / "scripts" / "startup").mkdir()
+    (pkg / "__init__.py").write_text("")
+    user = tmp_path / ".config" / "blender" / "5.0" / "scripts" / "addons" / "modules"
+    user.mkdir(parents=True)
+    keep = [str(tmp_path / "site"), str(tmp_path / "src"), str(tmp_path / "scripts")]
+    added = [str(pkg / "5.0" / "scripts" / "startup"), str(pkg / "5.0" / "scripts" / "modules"),
+             str(user)]
+    monkeypatch.setattr(sys, "path", [added[0], keep[0], added[1], keep[1], added[2], keep[2]])
+    assert child_pythonpath().split(os.pathsep) == keep
+
+
+@pytest.mark.blender
+def test_a_worker_imports_bpy_after_its_parent_did():
+    """The order dependence once seen in full test runs: a process that has imported bpy starts a
+    pool whose worker imports bpy too (a render worker after an in-process Blender test)."""
+    import json
+    import subprocess
+    import sys
+    from pathlib import Path
+    code = ("import bpy, json; from gcdts.dataset.executor import WorkerPool, WorkItem; "
+            "r = list(WorkerPool('test_executor:work', timeout_s=120).run("
+            "[WorkItem('a', {'do': 'bpy'})])); print(json.dumps([r[0].ok, r[0].error]))")
+    env = dict(os.environ, PYTHONPATH=os.pathsep.join([str(Path(__file__).parent), *sys.path]))
+    out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
+                         timeout=300)
+    assert out.returncode == 0, out.stderr[-2000:]
+    assert json.loads(out.stdout.strip().splitlines()[-1]) == [True, None]

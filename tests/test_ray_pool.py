@@ -23,7 +23,7 @@ from pathlib import Path
 
 import pytest
 
-from gcdts.dataset.executor import WorkerPool, WorkItem
+from gcdts.dataset.executor import WorkerPool, WorkItem, child_pythonpath
 from gcdts.dataset.locks import process_alive
 
 # Token authentication with a token of our own (not ~/.ray's) for the test cluster's nodes and
@@ -80,7 +80,7 @@ def cluster():
     port = _free_port()
     ray_cli = str(Path(sys.executable).parent / "ray")
     os.environ.update(_AUTH)
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p),
+    env = dict(os.environ, PYTHONPATH=child_pythonpath(),
                RAY_USAGE_STATS_ENABLED="0", GCDTS_TEST_HOLD=f"{HOLD_ID}:{base / 'hold'}")
     # Ray replaces a loopback --node-ip-address by this machine's own address: the nodes
     # listen there (this machine only; nothing is fetched from anywhere).
@@ -369,7 +369,7 @@ def test_without_an_address_a_local_instance_is_started_and_stopped():
             "print(json.dumps({x.id: [x.ok, x.value and x.value['x2'], "
             "(x.error or {}).get('failure_class')] for x in r}))")
     env = {k: v for k, v in os.environ.items() if not k.startswith("RAY_AUTH")}
-    env.update(RAY_TMPDIR=str(base), PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    env.update(RAY_TMPDIR=str(base), PYTHONPATH=child_pythonpath())
     out = subprocess.run([sys.executable, "-c", code], env=env, capture_output=True, text=True,
                          timeout=300)
     assert out.returncode == 0, out.stderr[-3000:]
@@ -393,7 +393,7 @@ def test_cycles_render_through_ray_equals_the_local_one(cluster, gcd_sample_dirs
     sid = gcd_sample_dirs[0].name
     common = ["--garments", str(gcd_sample_dirs[0].parent), "--resolution", "32", "--threads", "1",
               "--only", sid]
-    env = dict(os.environ, PYTHONPATH=os.pathsep.join(p for p in sys.path if p))
+    env = dict(os.environ, PYTHONPATH=child_pythonpath())
     for name, extra in (("local", []), ("ray", ["--executor", "ray", "--ray-address", address])):
         r = subprocess.run([sys.executable, "-m", "gcdts", "render", *common,
                             "--out", str(tmp_path / name), *extra], env=env, capture_output=True,

@@ -545,14 +545,11 @@ def test_generic_mapping_nested_dataclasses_tuples_and_optionals(tmp_path):
         check_table(_Job, {"name": "a"}, file="x.toml", where="job", partial=False)
 
 
-@pytest.mark.slow
 @pytest.mark.blender
 def test_like_replays_a_blender_render_byte_for_byte(tmp_path, gcd_sample_dirs):
-    """The real renderer: one GCD sample at 32², 1 sample per pixel (about 15 s in all).
-
-    Marked slow (run it with -m slow) because in two full default runs of a fresh clone its
-    render worker failed to import bpy ("No module named '_bpy'") after the earlier tests, while
-    it passes alone and after the Ray tests: an order dependence not yet found (open)."""
+    """The real renderer: one GCD sample at 32², 1 sample per pixel (about 15 s in all). (Its
+    render worker once failed to import bpy in full runs, after tests that imported bpy in the
+    pytest process: test_executor.py's test_a_worker_imports_bpy_after_its_parent_did.)"""
     g = tmp_path / "g"
     g.mkdir()
     src = next(d for d in gcd_sample_dirs if d.name == "rand_0YN1FIW5GU")

@@ -242,6 +242,20 @@ class _Slot:
     killed: str | None = None     # why the pool killed it: "timeout" or "oom"
 
 
+def child_pythonpath() -> str:
+    """``PYTHONPATH`` for a child process: this process's ``sys.path`` (so what is importable here
+    is importable there) without the script folders an in-process ``import bpy`` adds. One of
+    them holds Blender's pure-Python ``bpy`` package, which in a child comes before
+    site-packages and shadows the real module: its ``import bpy`` then fails with "No module
+    named '_bpy'" (a render worker started after a test had imported bpy)."""
+    def blender_scripts(p: str) -> bool:
+        # bpy's own (site-packages/bpy/5.0/scripts/modules, .../startup, ...) and the user's
+        # (~/.config/blender/5.0/scripts/addons/modules)
+        parts = [x.lower() for x in Path(p).parts]
+        return "scripts" in parts and ("bpy" in parts or "blender" in parts)
+    return os.pathsep.join(p for p in sys.path if p and not blender_scripts(p))
+
+
 @dataclass
 class WorkerPool:
     """See the module docstring. ``env`` adds environment variables for the workers (e.g.
@@ -267,7 +281,7 @@ class WorkerPool:
         r_res, w_res = os.pipe()
         env = dict(os.environ)
         env.update({k: str(v) for k, v in self.env.items()})
-        env["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+        env["PYTHONPATH"] = child_pythonpath()
         env.setdefault(LOG_LEVEL_ENV, str(logging.getLogger("gcdts").getEffectiveLevel()))
         if self.log_dir is not None:
             Path(self.log_dir).mkdir(parents=True, exist_ok=True)

@@ -56,7 +56,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Iterable, Iterator
 
-from gcdts.dataset.executor import TaskResult, WorkItem, error_dict
+from gcdts.dataset.executor import TaskResult, WorkItem, child_pythonpath, error_dict
 from gcdts.errors import GcdtsError
 
 log = logging.getLogger(__name__)
@@ -216,7 +216,7 @@ class RayPool:
         else:
             # The local instance's workers import what this process imports.
             old = os.environ.get("PYTHONPATH")
-            os.environ["PYTHONPATH"] = os.pathsep.join(p for p in sys.path if p)
+            os.environ["PYTHONPATH"] = child_pythonpath()
             try:
                 ray.init(**kw)
             except Exception as exc:  # noqa: BLE001
