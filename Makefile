@@ -28,7 +28,7 @@ demo: $(STAMP)
 	$(VENV)/bin/gcdts demo --out $(DEMO_OUT)
 
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q --durations=20
 
 # Every benchmark with the arguments docs/benchmarks.md quotes (hours on 2 cores: the drape
 # fidelity and the Cycles renders dominate). bench_qa_real renders the 5 GCD samples once per

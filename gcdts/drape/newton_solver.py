@@ -124,6 +124,10 @@ class NewtonConfig:
                                       # vertex-triangle and edge-edge, within self_contact_radius)
     self_contact_radius: float = 0.002   # m kept between cloth layers
     self_contact_margin: float = 0.004   # m: pairs closer than this are collision candidates
+    self_contact_last: int = 0        # Style3D with self_contact: > 0 runs the settle without
+                                      # self-collision until it settles (or reaches max_frames),
+                                      # then this many more frames with it, judged on the last
+    style3d_contact_radius: float = 0.003  # m: Style3D's cloth contact radius (layers kept 2x apart)
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
@@ -271,6 +275,8 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
     solver = SolverStyle3D(model, config=SolverStyle3D.Config(iterations=cfg.iterations))
     if not cfg.self_contact:
         solver.collision = None   # cloth self-collision off: 5-10x slower on CPU (docs)
+    else:
+        solver.collision.radius = cfg.style3d_contact_radius
     return model, solver
 
 
@@ -306,6 +312,11 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     # Style3D's cloth self-collision reads a (here empty) particle soft-contact buffer: the body
     # is handled by our projection, not by Newton's collision pipeline
     contacts = (newton.Contacts(0, 0) if cfg.self_contact and cfg.solver == "style3d" else None)
+    # Style3D's self-collision can run last (self_contact_last): the settle runs without it,
+    # then its last frames untangle the layers that passed through each other
+    late_collision, late_until = None, None
+    if contacts is not None and cfg.self_contact_last > 0:
+        late_collision, solver.collision = solver.collision, None
 
     body_faces_i = wp.array(np.asarray(body_faces, np.int32).ravel(), dtype=int)
     mesh = wp.Mesh(points=wp.array(body_start, dtype=wp.vec3), indices=body_faces_i)
@@ -358,7 +369,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     # the final stiff relaxation is a Style3D setting (stiffness and iterations of that solver)
     relax_from = (cfg.max_frames - cfg.relax_frames + 1
                   if cfg.relax_frames > 0 and cfg.solver == "style3d" else None)
-    for frame in range(1, cfg.max_frames + 1):
+    last_frame = cfg.max_frames + (cfg.self_contact_last if late_collision is not None else 0)
+    for frame in range(1, last_frame + 1):
+        if late_collision is not None and late_until is None and frame > cfg.max_frames:
+            late_until = frame + cfg.self_contact_last - 1     # the cap reached while moving
+        if late_until is not None and solver.collision is None:
+            solver.collision = late_collision
+            solver.collision.rebuild_bvh(state0.particle_q)
         if frame == relax_from:
             # Relax residual strain in place: stiffer stretch, more non-linear iterations.
             ke = model.style3d.tri_aniso_ke.numpy() * cfg.relax_stiffness
@@ -415,6 +432,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             still = moving < cfg.static_percent / 100.0
         else:
             still = speed < cfg.settle_speed
+        if late_collision is not None:
+            if late_until is None and frame >= cfg.min_frames and still:
+                late_until = frame + cfg.self_contact_last     # settled: now with collision
+            elif late_until is not None and frame >= late_until:
+                settled = still
+                break
+            continue
         if frame >= cfg.min_frames and still and relax_from is None:
             settled = True
             break
