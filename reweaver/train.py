@@ -202,8 +202,16 @@ def _average_counts(ds: GarmentDataset) -> tuple[float, float]:
     return (float(np.mean([x.curves for x in e])), float(np.mean([x.patches for x in e])))
 
 
+# A loader of fewer batches than this loads in this process: a new loader's spawned workers take
+# seconds to start (each imports torch), more than loading such an epoch (the demo's 3 garments
+# at batch 2 trained at 7 s/step with 2 workers started twice per step: an epoch's loader and
+# its validation's). Samples are seeded from (seed, epoch, index), so the batches are the same.
+MIN_BATCHES_FOR_WORKERS = 16
+
+
 def _loader(ds, cfg: Config, sampler, device) -> DataLoader:
-    workers = cfg.data.workers
+    batches = -(-len(sampler) // max(cfg.optim.batch_size, 1))
+    workers = cfg.data.workers if batches >= MIN_BATCHES_FOR_WORKERS else 0
     return DataLoader(ds, batch_size=cfg.optim.batch_size, sampler=sampler, collate_fn=collate,
                       num_workers=workers, persistent_workers=False,
                       pin_memory=device.type == "cuda", drop_last=False,

@@ -217,3 +217,28 @@ def test_tiny_overfits_eight_rendered_garments(rendered8, tmp_path):
         o = model(batch["images"])
     predicted = (o["patch_logits"].sigmoid() > cfg.refine.patch_threshold).sum(1).tolist()
     assert predicted == batch["patch_mask"].sum(1).tolist()
+
+
+def test_a_short_epoch_loads_in_process_with_the_same_batches(tiny_dataset, monkeypatch):
+    """The demo's 3 garments at batch 2 trained at 7 s/step: each epoch's loader (and its
+    validation's) spawned 2 workers that import torch. A loader of few batches now loads in this
+    process, and its batches equal the spawned workers' (samples are seeded by epoch and index)."""
+    import numpy as np
+
+    import reweaver.train as tr
+    from reweaver.data.dataset import EpochSampler, GarmentDataset
+    cfg = preset("tiny")
+    cfg.optim.batch_size = 2
+    cfg.data.workers = 2
+    ds = GarmentDataset.open(tiny_dataset, "all", cfg, augment=True, seed=3)
+    ds.set_epoch(1)
+    sampler = EpochSampler(len(ds), 2, seed=3, epoch=1)
+    short = tr._loader(ds, cfg, sampler, torch.device("cpu"))
+    assert short.num_workers == 0
+    monkeypatch.setattr(tr, "MIN_BATCHES_FOR_WORKERS", 1)
+    spawned = tr._loader(ds, cfg, sampler, torch.device("cpu"))
+    assert spawned.num_workers == 2
+    a, b = list(short), list(spawned)
+    assert [x["ids"] for x in a] == [x["ids"] for x in b] and len(a) == len(sampler) // 2 > 0
+    for x, y in zip(a, b):
+        assert np.array_equal(x["images"].numpy(), y["images"].numpy())
