@@ -588,3 +588,26 @@ def test_drape_records_what_like_replays(tmp_path):
                                              "recipes": ["staged"], "solver": {"friction": 0.2},
                                              "keep_failed": True}
     assert _drape_toml(["--like", str(run)]) == recorded
+
+
+def test_drape_device_is_warps_and_a_missing_gpu_is_a_usage_error(tmp_path):
+    """``--device`` picks the Warp device the cloth solver runs on (recorded, replayed by
+    --like); a device this machine lacks is refused before anything runs, naming what Warp sees."""
+    from conftest import EXAMPLES
+    from gcdts.drape.newton_solver import _warp
+    spec = EXAMPLES / "skirt_2panel_specification.json"
+    run = tmp_path / "run"
+    res = CliRunner().invoke(drape_cmd, [str(spec), "--out", str(run), "--limit", "0",
+                                         "--device", "cpu"])
+    assert res.exit_code == 0, res.output
+    assert json.loads((run / "dataset.json").read_text())["config"]["drape"]["solver"] == \
+        {"device": "cpu"}
+    res = CliRunner().invoke(drape_cmd, [str(spec), "--out", str(run), "--device", "tpu"])
+    assert res.exit_code == 2 and "cpu, cuda or cuda:N" in res.output
+    if any(str(d).startswith("cuda") for d in _warp().get_devices()):
+        pytest.skip("this machine has a CUDA device")
+    res = CliRunner().invoke(drape_cmd, [str(spec), "--out", str(tmp_path / "gpu"),
+                                         "--device", "cuda"])
+    assert res.exit_code == 2 and "no Warp device 'cuda'" in res.output \
+        and "Warp sees: cpu" in res.output, res.output
+    assert not (tmp_path / "gpu").exists()

@@ -52,12 +52,29 @@ def parse_solver_set(items) -> dict:
     return out
 
 
-def solver_overrides(solver_set, max_frames) -> dict:
-    """The NewtonConfig overrides given by ``--solver-set`` and ``--max-frames``."""
+def solver_overrides(solver_set, max_frames, device: str | None = None) -> dict:
+    """The NewtonConfig overrides given by ``--solver-set``, ``--max-frames`` and ``--device``."""
     solver = parse_solver_set(solver_set)
     if max_frames:
         solver["max_frames"] = max_frames
+    if device:
+        solver["device"] = device
     return solver
+
+
+def check_device(ctx, param, value):
+    """Click callback: ``--device`` is cpu, cuda or cuda:N, and Warp has it here."""
+    if value is None or value == "cpu":
+        return value
+    import re
+    if not re.fullmatch(r"cuda(:\d+)?", value):
+        raise click.BadParameter(f"{value!r}: cpu, cuda or cuda:N", ctx=ctx, param=param)
+    from gcdts.drape.newton_solver import use_device
+    try:
+        use_device(value)
+    except ValueError as exc:
+        raise click.BadParameter(str(exc), ctx=ctx, param=param) from None
+    return value
 
 
 def recipe_list(ctx, param, value) -> list[str]:
@@ -75,6 +92,9 @@ def solver_options(command):
     for option in reversed([
             click.option("--max-frames", type=int, default=None,
                          help="Solver frame cap (default 120)."),
+            click.option("--device", default=None, callback=check_device, metavar="DEVICE",
+                         help="Warp device the cloth solver runs on: cpu (default), cuda or "
+                              "cuda:N (Newton/Warp on the GPU, the same code path)."),
             click.option("--solver-set", "solver_set", multiple=True, metavar="NAME=VALUE",
                          help="Override a NewtonConfig field (e.g. friction=0.02); repeatable."),
             click.option("--recipes", default=None, callback=recipe_list, metavar="A,B,...",
@@ -124,8 +144,8 @@ def solver_options(command):
 @solver_options
 @click.pass_context
 def drape_cmd(ctx, inputs, config_file, like, print_config, body, body_dirs, out, spacing,
-              rebuild_boxmesh, limit, workers, timeout_s, max_frames, skip_failed, solver_set,
-              recipes, keep_failed, fallback, shard, executor, ray_address):
+              rebuild_boxmesh, limit, workers, timeout_s, max_frames, device, skip_failed,
+              solver_set, recipes, keep_failed, fallback, shard, executor, ray_address):
     """Drape the patterns in INPUTS (spec files, GCD sample folders, or folders of them) with
     Newton's cloth solvers on the CPU and write GCD-format sample folders.
 

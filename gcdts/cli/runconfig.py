@@ -635,7 +635,7 @@ DRAPE_OPTIONS = {
     "body": "body", "body_dirs": "body_dirs", "spacing": "spacing",
     "rebuild_boxmesh": ("use_sample_boxmesh", lambda v: not v), "keep_failed": "keep_failed",
     "fallback": "fallback", "recipes": "recipes", "solver_set": ("solver", _solver_items),
-    "max_frames": "solver.max_frames",
+    "max_frames": "solver.max_frames", "device": "solver.device",
 }
 
 

@@ -32,8 +32,9 @@ from gcdts.cli.options import check_executor, executor_options, shard_option
 @shard_option("make")
 @executor_options
 @solver_options
-def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, skip_failed,
-              keep_failed, solver_set, recipes, fallback, shard, executor, ray_address):
+def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_frames, device,
+              skip_failed, keep_failed, solver_set, recipes, fallback, shard, executor,
+              ray_address):
     """Make N draped samples: for each, an Anny body (legs apart for pants) and a built-in
     garment program sized from its measurements, draped with Newton's cloth solvers on the CPU and
     written like a GCD sample folder. Same --seed, same samples. Every drape is measured; one
@@ -44,7 +45,7 @@ def synth_cmd(n, seed, out, start, family, spacing, workers, timeout_s, max_fram
     from gcdts.drape.synth_job import sample_ids
 
     check_executor(executor, ray_address)
-    solver = solver_overrides(solver_set, max_frames)
+    solver = solver_overrides(solver_set, max_frames, device)
     base = {"out": str(out), "seed": seed, "family": family, "spacing": spacing,
             "solver": solver, "keep_failed": keep_failed, "fallback": fallback,
             "recipes": recipes}

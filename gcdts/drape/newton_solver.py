@@ -81,6 +81,7 @@ def non_static_share(displacement_m: np.ndarray, threshold_cm: float = 0.03) -> 
 class NewtonConfig:
     """Simulation settings (SI units). Defaults were chosen by the sweeps in docs/draping.md."""
 
+    device: str = "cpu"               # Warp device: "cpu", "cuda" or "cuda:N" (same code path)
     fps: int = 60
     substeps: int = 5
     iterations: int = 4               # Style3D non-linear iterations per substep
@@ -233,6 +234,19 @@ def _define_kernels(wp):
     _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel = collide, attach, damp, floor
 
 
+def use_device(name: str):
+    """Make Warp's device ``name`` the default for this process's drapes (each worker drapes one
+    garment at a time); ValueError naming the devices Warp sees when it has no such device."""
+    wp = _warp()
+    names = [str(d) for d in wp.get_devices()]
+    want = "cuda:0" if name == "cuda" else name
+    if want not in names:
+        raise ValueError(f"no Warp device {name!r} on this machine (Warp sees: "
+                         f"{', '.join(names)}); use --device cpu")
+    wp.set_device(want)
+    return want
+
+
 def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_faces):
     """The Newton model and solver of the sewn mesh, rest shape = the panels."""
     from newton.solvers import SolverStyle3D, SolverVBD, style3d
@@ -247,7 +261,7 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
             indices=np.asarray(faces).ravel().tolist(), density=cfg.density, tri_ke=k, tri_ka=k,
             tri_kd=1.0e-5, edge_ke=1.0e-5 * b, edge_kd=0.0, particle_radius=cfg.thickness)
         builder.color()
-        model = builder.finalize(device="cpu")
+        model = builder.finalize(device=wp.get_device())
         # rest shape = the flat panels: triangle shapes and areas from the 2D coordinates, and
         # flat dihedral rest angles (the box mesh folds at its seams)
         from gcdts.drape.sewing import edge_matrices_2d
@@ -271,7 +285,7 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
         density=cfg.density, particle_radius=cfg.thickness,
         tri_aniso_ke=wp.vec3(k, k, k * cfg.shear_ratio),
         edge_aniso_ke=wp.vec3(2.0e-5 * b, 1.0e-5 * b, 5.0e-6 * b))
-    model = builder.finalize(device="cpu")
+    model = builder.finalize(device=wp.get_device())
     solver = SolverStyle3D(model, config=SolverStyle3D.Config(iterations=cfg.iterations))
     if not cfg.self_contact:
         solver.collision = None   # cloth self-collision off: 5-10x slower on CPU (docs)
@@ -296,6 +310,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     """
     cfg = config or NewtonConfig()
     wp = _warp()
+    use_device(cfg.device)
     import newton
     from newton.solvers import SolverStyle3D
 
