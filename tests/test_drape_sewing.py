@@ -161,7 +161,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
+    assert order == ["coarse-vbd", "contact-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
     cv, lv, sv, hv, ct = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd", "contact-vbd"
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, [cv], 1.0, cv),
@@ -171,7 +171,8 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             ((BODY, None), True, [cv, sv], 2.0, sv),
             ((BODY, BODY, None), True, [cv, sv, "snap"], 3.0, "snap"),
             ((UNSETTLED, BODY, BODY, None), True, [cv, lv, "staged", sv], 4.0, sv),
-            ((SELF, None), True, [cv], 1.0, cv),         # no default recipe targets self
+            ((SELF, None), True, [cv, ct], 2.0, ct),
+            ((SELF, SELF, None), True, [cv, ct], 1.0, cv),   # nothing else targets self
             ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
@@ -216,16 +217,20 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             assert (c.solver, c.coarse_spacing, c.bend_ke, c.coarse_frames, c.coarse_damping,
                     c.strain_limit) == ("vbd", 2.0, 0.1, 300, 0.01, 0.05)
 
-    # contact-vbd, when added, is the fallback for self-intersections only
+    # contact-vbd is the fallback for self-intersections only, tried second: a self failure
+    # that first shows after a stretch failure's fallback does not go back to it
     for outcomes, tried, kept in [((SELF, None), [cv, ct], 2.0),
-                                  ((STRETCH, SELF, SELF, None), [cv, lv, "staged", ct], 4.0),
+                                  ((STRETCH, SELF, SELF), [cv, lv, "staged"], 1.0),
                                   ((SELF, SELF), [cv, ct], 1.0)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
-        r = pipeline.drape_with_recipes(None, None, None, recipes=order + [ct], sdf=object())
+        r = pipeline.drape_with_recipes(None, None, None, sdf=object())
         assert [a["recipe"] for a in r.solver["attempts"]] == tried and r.vertices[0, 0] == kept
-        c = calls[-1]
-        assert c.self_contact and (c.solver, c.coarse_spacing, c.strain_limit) == ("vbd", 3.0, 0.0)
+        if ct in tried:
+            c = calls[tried.index(ct)]
+            assert c.self_contact and (c.solver, c.coarse_spacing, c.strain_limit,
+                                       c.self_contact_last, c.style3d_contact_radius) == \
+                ("vbd", 3.0, 0.0, 80, 0.0015)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))

@@ -66,6 +66,8 @@ def _warp():
 
 
 SETTLE_RULES = ("p95", "gcd")
+# the fewest frames the late self-collision runs before a static garment ends it
+LATE_MIN_FRAMES = 10
 
 
 def non_static_share(displacement_m: np.ndarray, threshold_cm: float = 0.03) -> float:
@@ -127,7 +129,8 @@ class NewtonConfig:
     self_contact_margin: float = 0.004   # m: pairs closer than this are collision candidates
     self_contact_last: int = 0        # Style3D with self_contact: > 0 runs the settle without
                                       # self-collision until it settles (or reaches max_frames),
-                                      # then this many more frames with it, judged on the last
+                                      # then at most this many more frames with it (at least
+                                      # LATE_MIN_FRAMES; it ends once static again)
     style3d_contact_radius: float = 0.003  # m: Style3D's cloth contact radius (layers kept 2x apart)
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
@@ -388,6 +391,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     for frame in range(1, last_frame + 1):
         if late_collision is not None and late_until is None and frame > cfg.max_frames:
             late_until = frame + cfg.self_contact_last - 1     # the cap reached while moving
+            late_start = frame - 1
         if late_until is not None and solver.collision is None:
             solver.collision = late_collision
             solver.collision.rebuild_bvh(state0.particle_q)
@@ -449,8 +453,11 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             still = speed < cfg.settle_speed
         if late_collision is not None:
             if late_until is None and frame >= cfg.min_frames and still:
-                late_until = frame + cfg.self_contact_last     # settled: now with collision
-            elif late_until is not None and frame >= late_until:
+                late_until = frame + cfg.self_contact_last     # static: now with collision
+                late_start = frame
+            elif late_until is not None and (frame >= late_until or (
+                    still and frame >= late_start + LATE_MIN_FRAMES)):
+                # static again with the collision on (GCD's rule), or its frames are spent
                 settled = still
                 break
             continue

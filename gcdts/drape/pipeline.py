@@ -206,13 +206,17 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   creeping inward when the other recipes stopped hang closer to the body, as GCD's do (a
 #   gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage; GCD's own sim 5.2 cm);
 #   about three times soft-vbd's time.
-# - contact-vbd (not in the default chain; `--recipes` adds it): coarse-vbd with Style3D's cloth
-#   self-collision on in the full-mesh settle (it shares coarse-vbd's coarse drape). The
-#   crossings GCD's self filter counts arise in that settle (synth_7_00104: coarse drape 0,
-#   carried to the full mesh 0, after the settle 843; with self-collision 5), at about 9x the
-#   settle's time on the CPU. On the first GCD designs of the 100 it cut self crossings (2623 ->
-#   15, 6723 -> 163) but pushed cloth through the body (13 -> 57, 29 -> 114 body crossings) and
-#   left 30-33% of the vertices moving at the frame cap: it passed neither (docs/draping.md).
+# - contact-vbd (second in the default chain, for self intersections only): coarse-vbd whose
+#   full-mesh settle, once static (or at its cap), goes on with Style3D's cloth self-collision
+#   (1.5 mm contact radius) for at most 80 frames, until static again by GCD's rule (at least
+#   10). It shares coarse-vbd's coarse drape. The crossings GCD's self filter counts arise in
+#   that settle (synth_7_00104: coarse drape 0, carried to the full mesh 0, after the settle
+#   843). Measured on GCD designs that failed for self crossings (docs/draping.md): 3913 -> 13,
+#   1644 -> 16, 1234 -> 0 crossings, at +45 to +75 s; the last one then passed every gate, the
+#   other two still moved (7-10% of vertices) at the 80-frame cap. Self-collision through the
+#   whole settle (the earlier contact-vbd) cut crossings as much at ~9x the settle's time and
+#   left a third of the vertices moving; a 3 mm radius, or a collision-free tail after it, left
+#   more moving (the crossings came back within 10 frames without it).
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -222,14 +226,15 @@ COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_lim
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
-CONTACT_VBD = {**COARSE_VBD, "self_contact": True}
+CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 80,
+               "style3d_contact_radius": 0.0015}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
            "contact-vbd": CONTACT_VBD}
 # hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
 # run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
 # (docs/benchmarks.md), at 4-10 min each
-DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
+DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
 # fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
 # counts as "other"). Measured on 100 GCD designs after a failed coarse-vbd attempt
@@ -239,7 +244,7 @@ DEFAULT_RECIPES = ("coarse-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
 # softer, finer soft-vbd resting ones (5 of 22).
 # Since the resting gate was dropped (issue 16), soft-vbd, snap and hang-vbd, measured on resting
 # failures, are tried for drapes that fell and (soft-vbd, snap: a different start, not yet
-# measured on such failures) for body crossings; "self" goes to contact-vbd when it is added.
+# measured on such failures) for body crossings; "self" goes to contact-vbd.
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "body", "self", "fell", "settle",
                    "other"},

@@ -1,0 +1,41 @@
+"""Cloth self-collision in the settle's last frames (NewtonConfig.self_contact_last): two sheets of
+one garment cut through each other are pulled apart, which the settle without it leaves crossed."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from gcdts.drape.intersect import self_crossings
+from gcdts.drape.newton_solver import NewtonConfig, simulate
+
+
+def _grid(n, spacing, origin, ax0, ax1):
+    i, j = np.meshgrid(np.arange(n, dtype=float), np.arange(n, dtype=float))
+    uv = np.stack([i.ravel(), j.ravel()], axis=1) * spacing
+    pos = np.asarray(origin, float) + uv[:, :1] * np.asarray(ax0, float) + \
+        uv[:, 1:] * np.asarray(ax1, float)
+    idx = np.arange(n * n).reshape(n, n)
+    a, b, c, d = idx[:-1, :-1].ravel(), idx[:-1, 1:].ravel(), idx[1:, 1:].ravel(), idx[1:, :-1].ravel()
+    return pos, uv, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
+
+
+def test_late_self_collision_untangles_two_sheets_cut_through_each_other():
+    # a horizontal 10 cm sheet and a vertical one through its middle (metres), far above a body
+    a, uva, fa = _grid(11, 0.01, (-0.05, 0.40, -0.05), (1, 0, 0), (0, 0, 1))
+    b, uvb, fb = _grid(11, 0.01, (-0.05, 0.355, 0.003), (1, 0, 0), (0, 1, 0))
+    pos = np.concatenate([a, b])
+    uv = np.concatenate([uva, uvb + [0.0, 0.2]])
+    faces = np.concatenate([fa, fb + len(a)])
+    body = np.array([[0, -2, 0], [0.1, -2, 0], [0, -2, 0.1], [0, -1.9, 0]], float)
+    body_faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    assert self_crossings(pos, faces) >= 10
+    common = dict(max_frames=3, min_frames=3, sew_frames=0, grow_end=0, smooth_iterations=0,
+                  strain_limit=0.0)
+    plain = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                     NewtonConfig(**common))
+    assert plain.frames == 3 and self_crossings(plain.positions, faces) >= 10
+    late = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                    NewtonConfig(**common, self_contact=True, self_contact_last=10))
+    # the sheets fall freely (never settled): the cap, then 10 frames with self-collision
+    assert late.frames == 13 and not late.settled
+    assert self_crossings(late.positions, faces) == 0
