@@ -60,3 +60,12 @@ def test_gcd_rule_is_the_default_and_the_coarse_stage_keeps_its_schedule(monkeyp
     coarse, settle = seen
     assert coarse.solver == "vbd" and coarse.settle_rule == "p95" and not coarse.self_contact
     assert settle.solver == "style3d" and settle.settle_rule == "gcd" and settle.self_contact
+    assert settle.self_contact_last == 80 and coarse.self_contact_last == 0
+    # contact-vbd differs from coarse-vbd only in its settle: one coarse drape serves both
+    seen.clear()
+    cache: dict = {}
+    for recipe in (pipeline.COARSE_VBD, pipeline.CONTACT_VBD):
+        pipeline._coarse_then_fine(box, pipeline.rest_coordinates(box) / 100, np.zeros(0, int),
+                                   np.zeros((3, 3)), np.zeros((1, 3), int),
+                                   NewtonConfig(**recipe), None, cache)
+    assert len(cache) == 1 and [c.solver for c in seen] == ["vbd", "style3d", "style3d"]

@@ -146,7 +146,7 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     from dataclasses import replace
 
     from gcdts.drape.boxmesh import build_box_mesh
-    from gcdts.drape.newton_solver import simulate
+    from gcdts.drape.newton_solver import NewtonConfig, simulate
     from gcdts.drape.transfer import transfer_positions
 
     bv = body_vertices / 100.0
@@ -155,7 +155,9 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     # of ~70, 7x the time, for the same drape), and without self-contact (VBD's cloth contact on
     # the 3 cm mesh left the crossings of the final drape as they were at 3x the coarse time;
     # the coarse drapes measured had none: they arise in the full-mesh settle)
-    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95", self_contact=False)
+    # (the settle's own settings reset, so recipes that differ only in the settle share it)
+    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95", self_contact=False,
+                   self_contact_last=0, style3d_contact_radius=NewtonConfig.style3d_contact_radius)
     if cfg.coarse_frames > 0:
         ccfg = replace(ccfg, max_frames=cfg.coarse_frames, min_frames=int(0.8 * cfg.coarse_frames))
     if cfg.coarse_damping >= 0:
