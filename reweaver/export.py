@@ -48,6 +48,7 @@ reversal and the source edge of every exported edge); GarmentCode and gcdts igno
 
 from __future__ import annotations
 
+import copy
 import heapq
 import json
 import os
@@ -202,9 +203,28 @@ def edge_deviation(kind: str, params, pts: np.ndarray, n: int = 200) -> float:
     return float(max(d1.max(), d2.max()))
 
 
+# fit_edge's results by (points, tolerance): the fit is deterministic, and a prediction exported
+# again without a panel that could not be exported (reweaver.predict.export_dropping_bad_panels)
+# refits every kept edge: a smoke-trained model's 3-garment demo spent minutes there
+_FIT_CACHE: dict = {}
+_FIT_CACHE_MAX = 4096
+
+
 def fit_edge(pts: np.ndarray, tolerance: float = DEFAULT_TOLERANCE_CM):
     """Points [n, 2] cm (start → end) → (kind, params, deviation cm): the simplest kind within
     ``tolerance``, else the most accurate."""
+    pts = np.ascontiguousarray(pts, np.float64)
+    key = (pts.shape, pts.tobytes(), float(tolerance))
+    hit = _FIT_CACHE.get(key)
+    if hit is None:
+        if len(_FIT_CACHE) >= _FIT_CACHE_MAX:
+            _FIT_CACHE.clear()
+        hit = _FIT_CACHE[key] = _fit_edge(pts, tolerance)
+    kind, params, dev = hit
+    return kind, copy.deepcopy(params), dev
+
+
+def _fit_edge(pts: np.ndarray, tolerance: float):
     best = None
     for kind in KINDS:
         params = _edge_params(kind, pts)

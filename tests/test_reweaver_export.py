@@ -436,3 +436,24 @@ def test_exported_spec_drapes(exported, tmp_path, gcd_sample_dirs):
     assert rec["stage"] == "drape" and rec["body_note"].startswith("body 01258_apart")
     assert rec["status"] == "done", (res.output, rec.get("error"))
     assert res.exit_code == 0
+
+
+def test_fit_edge_reuses_a_fit_of_the_same_points(monkeypatch):
+    """A prediction exported again without a refused panel refits every kept edge: the same
+    points give the stored fit (no second least-squares fit), changed points a new one, and the
+    params handed out are copies (a caller editing them leaves the stored fit alone)."""
+    import reweaver.export as ex
+    t = np.linspace(0.0, 1.0, 30)
+    pts = np.stack([t * 20.0, 3.0 * np.sin(np.pi * t)], 1)
+    calls = []
+    real = ex._fit_edge
+    monkeypatch.setattr(ex, "_fit_edge", lambda p, tol: calls.append(1) or real(p, tol))
+    monkeypatch.setattr(ex, "_FIT_CACHE", {})
+    first = ex.fit_edge(pts)
+    assert first[0] in ("quadratic", "cubic", "circle") and first[1]
+    first[1].clear()                       # the caller edits its copy
+    again = ex.fit_edge(pts.copy())
+    assert len(calls) == 1 and again[0] == real(pts, ex.DEFAULT_TOLERANCE_CM)[0]
+    assert again[1] == real(pts, ex.DEFAULT_TOLERANCE_CM)[1] and again[1]
+    ex.fit_edge(pts + [0.0, 0.5])
+    assert len(calls) == 2
