@@ -332,7 +332,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     contacts = (newton.Contacts(0, 0) if cfg.self_contact and cfg.solver == "style3d" else None)
     # Style3D's self-collision can run last (self_contact_last): the settle runs without it,
     # then its last frames untangle the layers that passed through each other
-    late_collision, late_until = None, None
+    late_collision, late_start = None, None      # late_start: the frame before it switched on
     if contacts is not None and cfg.self_contact_last > 0:
         late_collision, solver.collision = solver.collision, None
 
@@ -389,10 +389,9 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                   if cfg.relax_frames > 0 and cfg.solver == "style3d" else None)
     last_frame = cfg.max_frames + (cfg.self_contact_last if late_collision is not None else 0)
     for frame in range(1, last_frame + 1):
-        if late_collision is not None and late_until is None and frame > cfg.max_frames:
-            late_until = frame + cfg.self_contact_last - 1     # the cap reached while moving
-            late_start = frame - 1
-        if late_until is not None and solver.collision is None:
+        if late_collision is not None and late_start is None and frame > cfg.max_frames:
+            late_start = frame - 1                             # the cap reached while moving
+        if late_start is not None and solver.collision is None:
             solver.collision = late_collision
             solver.collision.rebuild_bvh(state0.particle_q)
         if frame == relax_from:
@@ -452,11 +451,11 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         else:
             still = speed < cfg.settle_speed
         if late_collision is not None:
-            if late_until is None and frame >= cfg.min_frames and still:
-                late_until = frame + cfg.self_contact_last     # static: now with collision
-                late_start = frame
-            elif late_until is not None and (frame >= late_until or (
-                    still and frame >= late_start + LATE_MIN_FRAMES)):
+            if late_start is None:
+                if frame >= cfg.min_frames and still:
+                    late_start = frame                         # static: now with collision
+            elif frame >= late_start + cfg.self_contact_last or (
+                    still and frame >= late_start + LATE_MIN_FRAMES):
                 # static again with the collision on (GCD's rule), or its frames are spent
                 settled = still
                 break
