@@ -313,4 +313,4 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     assert (coarse.max_frames, coarse.min_frames, coarse.damping) == (300, 240, 0.01)
     assert coarse.strain_limit == 0.0 and coarse.solver == "vbd"
     assert settle.solver == "style3d" and settle.damping == cfg.damping == 0.05
-    assert settle.max_frames == 70 and settle.strain_limit == 0.05
+    assert settle.max_frames == 200 and settle.strain_limit == 0.05

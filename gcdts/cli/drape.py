@@ -56,7 +56,9 @@ def solver_overrides(solver_set, max_frames, device: str | None = None) -> dict:
     """The NewtonConfig overrides given by ``--solver-set``, ``--max-frames`` and ``--device``."""
     solver = parse_solver_set(solver_set)
     if max_frames:
-        solver["max_frames"] = max_frames
+        # every stage: a single-stage drape and a coarse stage (max_frames), a full-mesh settle
+        # (settle_frames)
+        solver["max_frames"] = solver["settle_frames"] = max_frames
     if device:
         solver["device"] = device
     return solver
@@ -91,7 +93,8 @@ def solver_options(command):
     ``gcdts drape`` and ``gcdts synth`` share."""
     for option in reversed([
             click.option("--max-frames", type=int, default=None,
-                         help="Solver frame cap (default 120)."),
+                         help="Solver frame cap of every stage (default 120; the full-mesh settle "
+                              "of the coarse recipes 200)."),
             click.option("--device", default=None, callback=check_device, metavar="DEVICE",
                          help="Warp device the cloth solver runs on: cpu (default), cuda or "
                               "cuda:N (Newton/Warp on the GPU, the same code path)."),

@@ -96,6 +96,10 @@ class NewtonConfig:
     thickness: float = 0.004          # m kept between cloth vertices and the body
     friction: float = 0.1             # fraction of tangential velocity removed per contact
     grow_friction: float = 0.1        # the same while the body grows (cloth must slide outward)
+    body_friction: float = 0.0        # > 0: Coulomb friction coefficient of the body contact
+                                      # (position level, after the body has grown): a step's
+                                      # tangential move is undone up to this x the depth the
+                                      # contact corrected (cloth at rest sticks instead of creeping)
     damping: float = 0.05             # fraction of velocity removed per substep
     smooth_iterations: int = 200      # Laplacian smoothing of the starting body
     grow_start: int = 0               # frame the body starts growing back
@@ -138,8 +142,10 @@ class NewtonConfig:
     coarse_frames: int = 0            # > 0: the coarse stage runs at most this many frames (at
                                       # least 80% of them) instead of max_frames / min_frames
     coarse_damping: float = -1.0      # >= 0: the coarse stage's damping instead of damping
-    settle_frames: int = 70           # at most this many frames of that full-mesh settle
-                                      # (Style3D; at least 20, until settled)
+    settle_frames: int = 200          # at most this many frames of that full-mesh settle
+                                      # (Style3D; at least 20, until settled; with the body's
+                                      # Coulomb friction most GCD designs measured came to GCD's
+                                      # static state after 56-165 frames, docs/draping.md)
     strain_limit: float = 0.05        # strain limiting (gcdts.drape.strain): after every frame
                                       # from strain_from, panel edges are moved back within ±5%
                                       # of their rest length, then the body collision runs; 0: off
@@ -168,7 +174,8 @@ def _define_kernels(wp):
 
     @wp.kernel
     def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
-                thickness: float, friction: float, max_dist: float):
+                thickness: float, friction: float, max_dist: float,
+                x_prev: wp.array(dtype=wp.vec3), mu: float):
         i = wp.tid()
         x = q[i]
         r = wp.mesh_query_point_sign_normal(mesh, x, max_dist)
@@ -181,13 +188,31 @@ def _define_kernels(wp):
                 n = wp.mesh_eval_face_normal(mesh, r.face)
                 if r.sign > 0.0 and ld > 1.0e-7:
                     n = d / ld
-                q[i] = p + n * thickness
+                xn = p + n * thickness
                 vel = v[i]
                 vn = wp.dot(vel, n)
                 if vn < 0.0:
                     vel = vel - n * vn
                 vt = vel - n * wp.dot(vel, n)
-                v[i] = vel - vt * friction
+                vel = vel - vt * friction
+                if mu > 0.0:
+                    # Coulomb friction at the position level (a static body): the tangential
+                    # move of this step is undone up to mu x the depth the projection corrected
+                    # (stick), beyond that shortened by it (slide), and the tangential velocity
+                    # in the same proportion
+                    mv = xn - x_prev[i]
+                    mt = mv - n * wp.dot(mv, n)
+                    lt = wp.length(mt)
+                    cap = mu * (thickness - dist)
+                    vt = vel - n * wp.dot(vel, n)
+                    if lt <= cap:
+                        xn = xn - mt
+                        vel = vel - vt
+                    else:
+                        xn = xn - mt * (cap / lt)
+                        vel = vel - vt * (cap / lt)
+                q[i] = xn
+                v[i] = vel
 
     @wp.kernel
     def attach(mesh: wp.uint64, ids: wp.array(dtype=int), height: wp.array(dtype=float),
@@ -342,7 +367,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     # Start outside the (smoothed) body.
     q = wp.array(positions, dtype=wp.vec3)
     v = wp.zeros(n, dtype=wp.vec3)
-    wp.launch(_collide_kernel, n, [mesh.id, q, v, cfg.thickness, 0.0, 0.05])
+    wp.launch(_collide_kernel, n, [mesh.id, q, v, cfg.thickness, 0.0, 0.05, q, 0.0])
     state0.particle_q.assign(q)
     morph = None
     if cfg.sew_frames > 0:
@@ -372,10 +397,14 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     dt = 1.0 / cfg.fps / cfg.substeps
     floor_y = float(body_vertices[:, 1].min()) + cfg.thickness
 
-    def contact(state, friction):
-        """Body collision (and the floor) on the cloth's positions and velocities."""
+    # positions at the start of each substep, for the Coulomb friction of the body contact
+    x_prev = wp.zeros(n, dtype=wp.vec3)
+
+    def contact(state, friction, mu=0.0):
+        """Body collision (and the floor) on the cloth's positions and velocities; ``mu`` > 0
+        adds Coulomb friction against the motion since ``x_prev``."""
         wp.launch(_collide_kernel, n, [mesh.id, state.particle_q, state.particle_qd,
-                                       cfg.thickness, friction, 0.1])
+                                       cfg.thickness, friction, 0.1, x_prev, mu])
         if cfg.floor:
             wp.launch(_floor_kernel, n, [state.particle_q, state.particle_qd, floor_y, 0.5])
     if cfg.settle_rule not in SETTLE_RULES:
@@ -415,7 +444,10 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         if g < 1.0 or frame == cfg.grow_end + 1:
             mesh.points.assign(wp.array(body_start * (1.0 - g) + body_vertices * g, dtype=wp.vec3))
             mesh.refit()
+        mu = cfg.body_friction if frame > cfg.grow_end else 0.0
         for _ in range(cfg.substeps):
+            if mu > 0:
+                wp.copy(x_prev, state0.particle_q)
             state0.clear_forces()
             solver.step(state0, state1, control, contacts, dt)
             state0, state1 = state1, state0
@@ -426,7 +458,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                                                         (0 if frame > cfg.attach_hold else
                                                          2 if frame >= cfg.attach_floor_from else 1),
                                                         state0.particle_q, state0.particle_qd])
-            contact(state0, cfg.grow_friction if frame <= cfg.grow_end else cfg.friction)
+            contact(state0, cfg.grow_friction if frame <= cfg.grow_end else cfg.friction, mu)
             if cfg.damping > 0:
                 wp.launch(_damp_kernel, n, [state0.particle_qd, 1.0 - cfg.damping])
         if limiter is not None and frame >= strain_from:

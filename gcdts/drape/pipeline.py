@@ -157,7 +157,9 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     # the coarse drapes measured had none: they arise in the full-mesh settle)
     # (the settle's own settings reset, so recipes that differ only in the settle share it)
     ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95", self_contact=False,
-                   self_contact_last=0, style3d_contact_radius=NewtonConfig.style3d_contact_radius)
+                   self_contact_last=0, style3d_contact_radius=NewtonConfig.style3d_contact_radius,
+                   settle_frames=NewtonConfig.settle_frames,
+                   body_friction=NewtonConfig.body_friction)
     if cfg.coarse_frames > 0:
         ccfg = replace(ccfg, max_frames=cfg.coarse_frames, min_frames=int(0.8 * cfg.coarse_frames))
     if cfg.coarse_damping >= 0:
@@ -177,8 +179,8 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
-                     max_frames=min(cfg.settle_frames, cfg.max_frames),
-                     min_frames=min(20, cfg.settle_frames, cfg.max_frames))
+                     attach_pull=0.0,
+                     max_frames=cfg.settle_frames, min_frames=min(20, cfg.settle_frames))
     res = simulate(start, box.welded_faces, rest, box.faces, bv, body_faces, attach, settle,
                    waist_height=None)
     info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
@@ -224,7 +226,8 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   the others leave standing off the body.
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
-COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0}
+COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0,
+              "body_friction": 0.5}
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
