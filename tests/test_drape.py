@@ -107,7 +107,8 @@ def test_missed_gates_are_failed_samples(tmp_path, mean_all):
     moving: the sample fails with the reasons, nothing lands in samples/, exit code 1."""
     from gcdts.cli import main
     res = CliRunner().invoke(main, ["drape", str(SKIRT), "--body", str(mean_all), "--out",
-                                    str(tmp_path), "--max-frames", "2"])
+                                    str(tmp_path), "--max-frames", "2",
+                                    "--solver-set", "settle_frames=2"])
     assert res.exit_code == 1
     (rec,) = _manifest(tmp_path)
     assert rec["status"] == "failed" and rec["error"]["type"] == "DrapeError"

@@ -56,9 +56,7 @@ def solver_overrides(solver_set, max_frames, device: str | None = None) -> dict:
     """The NewtonConfig overrides given by ``--solver-set``, ``--max-frames`` and ``--device``."""
     solver = parse_solver_set(solver_set)
     if max_frames:
-        # every stage: a single-stage drape and a coarse stage (max_frames), a full-mesh settle
-        # (settle_frames)
-        solver["max_frames"] = solver["settle_frames"] = max_frames
+        solver["max_frames"] = max_frames
     if device:
         solver["device"] = device
     return solver
@@ -93,8 +91,9 @@ def solver_options(command):
     ``gcdts drape`` and ``gcdts synth`` share."""
     for option in reversed([
             click.option("--max-frames", type=int, default=None,
-                         help="Solver frame cap of every stage (default 120; the full-mesh settle "
-                              "of the coarse recipes 200)."),
+                         help="Frame cap of a one-stage drape and of the coarse stage (default "
+                              "120); the coarse recipes' full-mesh settle has its own, "
+                              "--solver-set settle_frames=N (default 200)."),
             click.option("--device", default=None, callback=check_device, metavar="DEVICE",
                          help="Warp device the cloth solver runs on: cpu (default), cuda or "
                               "cuda:N (Newton/Warp on the GPU, the same code path)."),
