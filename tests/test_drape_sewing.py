@@ -155,8 +155,8 @@ def test_recipes_are_chosen_by_the_failure_kind_not_the_message(monkeypatch):
 
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
     """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
-    missed (limited-vbd and staged for stretch / settling, soft-vbd and snap for body crossings
-    and falls, contact-vbd for self-intersections, hang-vbd for falls); the first drape that
+    missed by the first drape (limited-vbd and staged for stretch / settling, soft-vbd and snap
+    for body crossings and falls, contact-vbd for self-intersections, hang-vbd for falls); the first drape that
     passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
 
@@ -170,7 +170,10 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             ((STRETCH, STRETCH, STRETCH), True, [cv, lv, "staged"], 1.0, cv),
             ((BODY, None), True, [cv, sv], 2.0, sv),
             ((BODY, BODY, None), True, [cv, sv, "snap"], 3.0, "snap"),
-            ((UNSETTLED, BODY, BODY, None), True, [cv, lv, "staged", sv], 4.0, sv),
+            # the first drape's misses choose: body crossings a fallback made do not add the
+            # recipes for them
+            ((UNSETTLED, BODY, BODY, None), True, [cv, lv, "staged"], 1.0, cv),
+            ((SELF, BODY, None), True, [cv, ct], 1.0, cv),
             ((SELF, None), True, [cv, ct], 2.0, ct),
             ((SELF, SELF, None), True, [cv, ct], 1.0, cv),   # nothing else targets self
             ((STRETCH,), False, [cv], 1.0, cv)]:

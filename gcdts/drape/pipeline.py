@@ -240,9 +240,12 @@ RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
 # run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
 # (docs/benchmarks.md), at 4-10 min each
 DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
-# As a fallback, a recipe is tried only when an earlier attempt missed a gate of a kind it can
+# As a fallback, a recipe is tried only when the first drape made missed a gate of a kind it can
 # fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
-# counts as "other"). Measured on 100 GCD designs after a failed coarse-vbd attempt
+# counts as "other"). Only the first drape's kinds count: the fallbacks were measured on what
+# coarse-vbd missed, and a fallback's own misses sent the chain on to recipes for gates the
+# garment had passed (rand_0BYYF4ET0T: coarse-vbd missed only "self", contact-vbd added "body"
+# and "settle", and four more recipes ran, 463 s in all, none passing). Measured on 100 GCD designs after a failed coarse-vbd attempt
 # (docs/benchmarks.md): staged rescued 6 of 24 stretch failures and 1 of 2 unsettled drapes,
 # none of 21 resting failures; snap rescued 5 of 21 resting failures and none of 18 stretch
 # failures; strain limiting rescued stretch failures (limited-vbd 16 of 26 tried), the
@@ -287,8 +290,8 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
                        recipes=DEFAULT_RECIPES, sdf: BodySDF | None = None,
                        waist_level_cm: float | None = None) -> DrapeResult:
     """Drape with the first of ``recipes``, then (when ``fallback`` is on) with each further
-    recipe whose ``RECIPE_TARGETS`` include a kind of gate missed so far, until one passes every
-    gate; returns that result, else the first drape made. An attempt that raises
+    recipe whose ``RECIPE_TARGETS`` include a kind of gate the first drape made missed (or
+    "other" for attempts that raised before it), until one passes every gate; returns that result, else the first drape made. An attempt that raises
     :class:`DrapeError` (solver error, a coarse mesh that cannot be triangulated) is recorded and
     the next recipe runs; when every attempt raised, the first error is raised.
 
@@ -338,7 +341,8 @@ def drape_with_recipes(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.n
                  r.solver["frames"], r.seconds.get("simulate") or 0.0)
         if r.ok:
             break
-        missed |= set(r.quality.failure_kinds)
+        if len(results) == 1:
+            missed |= set(r.quality.failure_kinds)
     if not results:
         raise errors[0]
     i, kept = results[-1] if results[-1][1].ok else results[0]
