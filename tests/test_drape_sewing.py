@@ -317,3 +317,7 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     assert coarse.strain_limit == 0.0 and coarse.solver == "vbd"
     assert settle.solver == "style3d" and settle.damping == cfg.damping == 0.05
     assert settle.max_frames == 200 and settle.strain_limit == 0.05
+    # Coulomb friction against the body in the settle only (the coarse stage keeps its tuned
+    # contact), and no inward waist pull there (it disturbed nearly static garments)
+    assert settle.body_friction == 0.5 and coarse.body_friction == 0.0
+    assert settle.attach_pull == 0.0 and coarse.attach_pull == cfg.attach_pull > 0
