@@ -60,7 +60,7 @@ def test_gcd_rule_is_the_default_and_the_coarse_stage_keeps_its_schedule(monkeyp
     coarse, settle = seen
     assert coarse.solver == "vbd" and coarse.settle_rule == "p95" and not coarse.self_contact
     assert settle.solver == "style3d" and settle.settle_rule == "gcd" and settle.self_contact
-    assert settle.self_contact_last == 80 and coarse.self_contact_last == 0
+    assert settle.self_contact_last == 200 and coarse.self_contact_last == 0
     # contact-vbd differs from coarse-vbd only in its settle: one coarse drape serves both
     seen.clear()
     cache: dict = {}

@@ -233,7 +233,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             c = calls[tried.index(ct)]
             assert c.self_contact and (c.solver, c.coarse_spacing, c.strain_limit,
                                        c.self_contact_last, c.style3d_contact_radius) == \
-                ("vbd", 3.0, 0.0, 80, 0.0015)
+                ("vbd", 3.0, 0.0, 200, 0.0015)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))

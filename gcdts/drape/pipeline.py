@@ -212,12 +212,16 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   about three times soft-vbd's time.
 # - contact-vbd (second in the default chain, for self intersections only): coarse-vbd whose
 #   full-mesh settle, once static (or at its cap), goes on with Style3D's cloth self-collision
-#   (1.5 mm contact radius) for at most 80 frames, until static again by GCD's rule (at least
+#   (1.5 mm contact radius) for at most 200 frames, until static again by GCD's rule (at least
 #   10). It shares coarse-vbd's coarse drape. The crossings GCD's self filter counts arise in
 #   that settle (synth_7_00104: coarse drape 0, carried to the full mesh 0, after the settle
 #   843). Measured on GCD designs that failed for self crossings (docs/draping.md): 3913 -> 13,
 #   1644 -> 16, 1234 -> 0 crossings, at +45 to +75 s; the last one then passed every gate, the
-#   other two still moved (7-10% of vertices) at the 80-frame cap. Self-collision through the
+#   other two still moved (7-10% of vertices) at the 80-frame cap. Turning the collision on
+#   jolts the garment (rand_1CD3YYRON6: 97% of the vertices move in that frame, median 0.49 cm,
+#   as thousands of crossings are untangled) and it takes 100+ frames to come to rest again:
+#   with 200 frames (and the settle's Coulomb friction) that design passes every gate after 119
+#   (80: 6.5-8.9% still moving at the cap). Self-collision through the
 #   whole settle (the earlier contact-vbd) cut crossings as much at ~9x the settle's time and
 #   left a third of the vertices moving; a 3 mm radius, or a collision-free tail after it, left
 #   more moving (the crossings came back within 10 frames without it).
@@ -231,7 +235,7 @@ COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_lim
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
-CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 80,
+CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
                "style3d_contact_radius": 0.0015}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
