@@ -132,6 +132,12 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
                        solver)
 
 
+# NewtonConfig fields that only the full-mesh settle of a coarse recipe reads: the coarse stage
+# runs with their defaults (and its cached drape is shared across recipes that differ in them)
+SETTLE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
+                      "settle_frames", "body_friction")
+
+
 def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
                       body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
                       waist_cm: float | None, cache: dict | None = None):
@@ -156,10 +162,9 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     # the 3 cm mesh left the crossings of the final drape as they were at 3x the coarse time;
     # the coarse drapes measured had none: they arise in the full-mesh settle)
     # (the settle's own settings reset, so recipes that differ only in the settle share it)
-    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95", self_contact=False,
-                   self_contact_last=0, style3d_contact_radius=NewtonConfig.style3d_contact_radius,
-                   settle_frames=NewtonConfig.settle_frames,
-                   body_friction=NewtonConfig.body_friction)
+    defaults = NewtonConfig()
+    ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95",
+                   **{name: getattr(defaults, name) for name in SETTLE_ONLY_FIELDS})
     if cfg.coarse_frames > 0:
         ccfg = replace(ccfg, max_frames=cfg.coarse_frames, min_frames=int(0.8 * cfg.coarse_frames))
     if cfg.coarse_damping >= 0:
