@@ -39,3 +39,36 @@ def test_late_self_collision_untangles_two_sheets_cut_through_each_other():
     # the sheets fall freely (never settled): the cap, then 10 frames with self-collision
     assert late.frames == 13 and not late.settled
     assert self_crossings(late.positions, faces) == 0
+
+
+def test_late_self_collision_softens_after_its_first_frames(monkeypatch):
+    """late_soften_after: Style3D's untangling pushes with a fixed force while a crossing lasts
+    and kept whole garments moving (docs/draping.md); after that many late frames the contact and
+    untangling stiffnesses are scaled by late_soft_scale, the sheets still come apart."""
+    from newton._src.solvers.style3d.collision.collision import Collision
+
+    seen = []
+    original = Collision.accumulate_contact_force
+
+    def spy(self, *args, **kw):
+        seen.append((self.stiff_vf, self.stiff_ee, self.stiff_ef))
+        return original(self, *args, **kw)
+
+    monkeypatch.setattr(Collision, "accumulate_contact_force", spy)
+    a, uva, fa = _grid(11, 0.01, (-0.05, 0.40, -0.05), (1, 0, 0), (0, 0, 1))
+    b, uvb, fb = _grid(11, 0.01, (-0.05, 0.355, 0.003), (1, 0, 0), (0, 1, 0))
+    pos, uv = np.concatenate([a, b]), np.concatenate([uva, uvb + [0.0, 0.2]])
+    faces = np.concatenate([fa, fb + len(a)])
+    body = np.array([[0, -2, 0], [0.1, -2, 0], [0, -2, 0.1], [0, -1.9, 0]], float)
+    body_faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    cfg = NewtonConfig(max_frames=3, min_frames=3, sew_frames=0, grow_end=0,
+                       smooth_iterations=0, strain_limit=0.0, self_contact=True,
+                       self_contact_last=10, late_soften_after=6, late_soft_scale=0.1)
+    late = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int), cfg)
+    assert late.frames == 13
+    per_frame = cfg.substeps * cfg.iterations
+    assert len(seen) == 10 * per_frame
+    full, soft = seen[:6 * per_frame], seen[6 * per_frame:]
+    assert set(full) == {(0.5, 0.1, 1.0)}                 # Style3D's own stiffnesses
+    assert len(set(soft)) == 1 and np.allclose(soft[0], (0.05, 0.01, 0.1))
+    assert self_crossings(late.positions, faces) == 0

@@ -232,8 +232,8 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         if ct in tried:
             c = calls[tried.index(ct)]
             assert c.self_contact and (c.solver, c.coarse_spacing, c.strain_limit,
-                                       c.self_contact_last, c.style3d_contact_radius) == \
-                ("vbd", 3.0, 0.0, 200, 0.0015)
+                                       c.self_contact_last, c.style3d_contact_radius,
+                                       c.late_soften_after) == ("vbd", 3.0, 0.0, 200, 0.0015, 60)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))

@@ -136,6 +136,12 @@ class NewtonConfig:
                                       # then at most this many more frames with it (at least
                                       # LATE_MIN_FRAMES; it ends once static again)
     style3d_contact_radius: float = 0.003  # m: Style3D's cloth contact radius (layers kept 2x apart)
+    late_soften_after: int = 0        # > 0: after this many frames of the late self-collision
+                                      # its contact and untangling stiffnesses are scaled by
+                                      # late_soft_scale: Style3D's untangling force has a fixed
+                                      # size while a crossing lasts, so at full strength it keeps
+                                      # the garment moving; softened, it comes to rest
+    late_soft_scale: float = 0.1
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
@@ -423,6 +429,11 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         if late_start is not None and solver.collision is None:
             solver.collision = late_collision
             solver.collision.rebuild_bvh(state0.particle_q)
+        if late_start is not None and 0 < cfg.late_soften_after == frame - late_start - 1:
+            c = solver.collision
+            c.stiff_vf, c.stiff_ee, c.stiff_ef = (c.stiff_vf * cfg.late_soft_scale,
+                                                  c.stiff_ee * cfg.late_soft_scale,
+                                                  c.stiff_ef * cfg.late_soft_scale)
         if frame == relax_from:
             # Relax residual strain in place: stiffer stretch, more non-linear iterations.
             ke = model.style3d.tri_aniso_ke.numpy() * cfg.relax_stiffness

@@ -135,6 +135,7 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
 # NewtonConfig fields that only the full-mesh settle of a coarse recipe reads: the coarse stage
 # runs with their defaults (and its cached drape is shared across recipes that differ in them)
 SETTLE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
+                      "late_soften_after", "late_soft_scale",
                       "settle_frames", "body_friction")
 
 
@@ -241,7 +242,7 @@ LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
-               "style3d_contact_radius": 0.0015}
+               "style3d_contact_radius": 0.0015, "late_soften_after": 60}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
            "contact-vbd": CONTACT_VBD}
