@@ -231,6 +231,11 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   whole settle (the earlier contact-vbd) cut crossings as much at ~9x the settle's time and
 #   left a third of the vertices moving; a 3 mm radius, or a collision-free tail after it, left
 #   more moving (the crossings came back within 10 frames without it).
+#   After 60 frames of it the contact and untangling stiffnesses drop to a tenth
+#   (late_soften_after): Style3D's untangling pushes with a fixed force while a crossing lasts,
+#   and at full strength kept whole garments moving (rand_0BYYF4ET0T: 14.5% still moving after
+#   200 frames; softened it is static 87 late frames in, 382 crossings, passing every gate;
+#   docs/draping.md "The late self-collision's jolt").
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
