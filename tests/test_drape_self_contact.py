@@ -19,15 +19,20 @@ def _grid(n, spacing, origin, ax0, ax1):
     return pos, uv, np.concatenate([np.stack([a, b, c], 1), np.stack([a, c, d], 1)])
 
 
-def test_late_self_collision_untangles_two_sheets_cut_through_each_other():
-    # a horizontal 10 cm sheet and a vertical one through its middle (metres), far above a body
+def _crossed_sheets():
+    """A horizontal 10 cm sheet and a vertical one through its middle (metres), far above a small
+    body: positions, panel coordinates, faces, body vertices, body faces."""
     a, uva, fa = _grid(11, 0.01, (-0.05, 0.40, -0.05), (1, 0, 0), (0, 0, 1))
     b, uvb, fb = _grid(11, 0.01, (-0.05, 0.355, 0.003), (1, 0, 0), (0, 1, 0))
-    pos = np.concatenate([a, b])
-    uv = np.concatenate([uva, uvb + [0.0, 0.2]])
+    pos, uv = np.concatenate([a, b]), np.concatenate([uva, uvb + [0.0, 0.2]])
     faces = np.concatenate([fa, fb + len(a)])
     body = np.array([[0, -2, 0], [0.1, -2, 0], [0, -2, 0.1], [0, -1.9, 0]], float)
     body_faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    return pos, uv, faces, body, body_faces
+
+
+def test_late_self_collision_untangles_two_sheets_cut_through_each_other():
+    pos, uv, faces, body, body_faces = _crossed_sheets()
     assert self_crossings(pos, faces) >= 10
     common = dict(max_frames=3, min_frames=3, sew_frames=0, grow_end=0, smooth_iterations=0,
                   strain_limit=0.0)
@@ -55,12 +60,7 @@ def test_late_self_collision_softens_after_its_first_frames(monkeypatch):
         return original(self, *args, **kw)
 
     monkeypatch.setattr(Collision, "accumulate_contact_force", spy)
-    a, uva, fa = _grid(11, 0.01, (-0.05, 0.40, -0.05), (1, 0, 0), (0, 0, 1))
-    b, uvb, fb = _grid(11, 0.01, (-0.05, 0.355, 0.003), (1, 0, 0), (0, 1, 0))
-    pos, uv = np.concatenate([a, b]), np.concatenate([uva, uvb + [0.0, 0.2]])
-    faces = np.concatenate([fa, fb + len(a)])
-    body = np.array([[0, -2, 0], [0.1, -2, 0], [0, -2, 0.1], [0, -1.9, 0]], float)
-    body_faces = np.array([[0, 1, 2], [0, 1, 3], [0, 2, 3], [1, 2, 3]])
+    pos, uv, faces, body, body_faces = _crossed_sheets()
     cfg = NewtonConfig(max_frames=3, min_frames=3, sew_frames=0, grow_end=0,
                        smooth_iterations=0, strain_limit=0.0, self_contact=True,
                        self_contact_last=10, late_soften_after=6, late_soft_scale=0.1)

@@ -140,7 +140,8 @@ class NewtonConfig:
                                       # its contact and untangling stiffnesses are scaled by
                                       # late_soft_scale: Style3D's untangling force has a fixed
                                       # size while a crossing lasts, so at full strength it keeps
-                                      # the garment moving; softened, it comes to rest
+                                      # the garment moving; softened, more garments come
+                                      # to rest (docs/draping.md)
     late_soft_scale: float = 0.1
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
