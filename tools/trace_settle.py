@@ -13,6 +13,7 @@ writes every frame (share, median move cm, top panels, mean move of the moving v
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 from collections import Counter
 from dataclasses import replace
@@ -32,20 +33,16 @@ def main(argv=None) -> int:
     a = ap.parse_args(argv)
 
     import gcdts.drape.newton_solver as ns
-    from gcdts.drape.boxmesh import build_box_mesh
-    from gcdts.drape.job import _job_for_spec, resolve_body
+    from gcdts.drape.job import _job_for_spec, body_and_waist, box_mesh_for
     from gcdts.drape.metrics import BodySDF
     from gcdts.drape.pipeline import RECIPES, drape_box_mesh
-    from gcdts.gcd.body import read_measurements
-    from gcdts.pattern import load_pattern
 
     spec = next(a.spec_dir.glob("*_specification.json"))
     job = _job_for_spec(spec)
-    pattern = load_pattern(job.spec)
-    box = build_box_mesh(pattern, 1.0)
-    body, _, _ = resolve_body(job, pattern, "auto", [a.body_dir])
-    meas = read_measurements(job.measurements) if job.measurements else {}
-    waist = float(meas["_waist_level"]) + body.y_shift_cm if "_waist_level" in meas else None
+    # the inputs `gcdts drape` would use (spacing 1 cm, the spec's own body)
+    payload = {"body": "auto", "body_dirs": [a.body_dir], "use_sample_boxmesh": False}
+    pattern, box, _ = box_mesh_for(job, payload)
+    body, _, _, _, waist = body_and_waist(job, pattern, payload)
     over = {}
     for item in a.settle_set:
         k, v = item.split("=", 1)
@@ -69,11 +66,12 @@ def main(argv=None) -> int:
                         if mov.any() else None})
         return s
 
-    def long_settle(positions, *args, **kw):
-        if len(positions) == n_full and len(args) > 6:
-            args = list(args)
-            args[6] = replace(args[6], max_frames=a.frames, min_frames=a.frames, **over)
-        return simulate(positions, *args, **kw)
+    def long_settle(*args, **kw):
+        call = inspect.signature(simulate).bind(*args, **kw)
+        if len(call.arguments["positions"]) == n_full:
+            call.arguments["config"] = replace(call.arguments["config"], max_frames=a.frames,
+                                               min_frames=a.frames, **over)
+        return simulate(*call.args, **call.kwargs)
 
     ns.non_static_share, ns.simulate = traced_share, long_settle
     try:

@@ -117,45 +117,57 @@ def resolve_body(job: DrapeJob, pattern, body_arg: str, body_dirs: list[str]):
     return body, body.name, note
 
 
-def drape_task(payload: dict) -> dict:
-    """Worker entry: ``payload`` = job fields + ``out``, ``body``, ``body_dirs``, ``spacing``,
-    ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides), ``fallback`` (try the next of
-    ``recipes`` when a drape misses a gate). Returns the manifest record."""
-    from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
+def box_mesh_for(job: DrapeJob, payload: dict):
+    """The box mesh a drape of ``job`` uses → (pattern, box mesh, "sample" | "built"): the GCD
+    sample's own ``_boxmesh.ply`` when the job has a folder holding one (and
+    ``use_sample_boxmesh`` is on), else one built from the spec at ``spacing`` cm."""
     from gcdts.drape.boxmesh import box_mesh_from_sample, build_box_mesh
-    from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
-    from gcdts.drape.writer import write_gcd_sample
     from gcdts.gcd import read_sample
-    from gcdts.gcd.body import read_measurements
     from gcdts.pattern import load_pattern
 
-    job = DrapeJob(**{k: payload[k] for k in DrapeJob.__dataclass_fields__})
-    t0 = time.perf_counter()
-    seconds = {}
     if job.folder and payload.get("use_sample_boxmesh", True) and \
             (Path(job.folder) / f"{job.id}_boxmesh.ply").is_file():
         sample = read_sample(job.folder)
-        pattern = sample.pattern
-        box = box_mesh_from_sample(sample)
-        box_source = "sample"
-    else:
-        pattern = load_pattern(job.spec)
-        box = build_box_mesh(pattern, float(payload.get("spacing", 1.0)))
-        box_source = "built"
-    seconds["boxmesh"] = round(time.perf_counter() - t0, 3)
+        return sample.pattern, box_mesh_from_sample(sample), "sample"
+    pattern = load_pattern(job.spec)
+    return pattern, build_box_mesh(pattern, float(payload.get("spacing", 1.0))), "built"
+
+
+def body_and_waist(job: DrapeJob, pattern, payload: dict):
+    """The body a drape of ``job`` uses and the waist level it holds the waistband at →
+    (body, body id, body note, measurements, waist cm or None)."""
+    from gcdts.gcd.body import read_measurements
+
     body, body_id, body_note = resolve_body(job, pattern, payload.get("body", "auto"),
                                             payload.get("body_dirs", []))
-    body_path = body.path
-    # a body made here (reposed: named for the pose asked for, not its file) is written as a
-    # mesh; a body read as it is, copied
-    body_obj = body if body.name != body_path.stem else body_path
     # The spec's measurements describe its own body (auto); a body given by --body may not
     # match them, so its waist is estimated from the mesh instead.
     meas = read_measurements(job.measurements) if job.measurements else {}
     waist = None
     if payload.get("body", "auto") == "auto" and "_waist_level" in meas:
         waist = float(meas["_waist_level"]) + body.y_shift_cm
+    return body, body_id, body_note, meas, waist
+
+
+def drape_task(payload: dict) -> dict:
+    """Worker entry: ``payload`` = job fields + ``out``, ``body``, ``body_dirs``, ``spacing``,
+    ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides), ``fallback`` (try the next of
+    ``recipes`` when a drape misses a gate). Returns the manifest record."""
+    from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
+    from gcdts.drape.metrics import BodySDF
+    from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
+    from gcdts.drape.writer import write_gcd_sample
+
+    job = DrapeJob(**{k: payload[k] for k in DrapeJob.__dataclass_fields__})
+    t0 = time.perf_counter()
+    seconds = {}
+    pattern, box, box_source = box_mesh_for(job, payload)
+    seconds["boxmesh"] = round(time.perf_counter() - t0, 3)
+    body, body_id, body_note, meas, waist = body_and_waist(job, pattern, payload)
+    body_path = body.path
+    # a body made here (reposed: named for the pose asked for, not its file) is written as a
+    # mesh; a body read as it is, copied
+    body_obj = body if body.name != body_path.stem else body_path
     result = drape_with_recipes(box, body.vertices, body.faces, **recipe_options(payload),
                                 sdf=BodySDF(body.vertices, body.faces), waist_level_cm=waist)
     seconds.update(result.seconds)
