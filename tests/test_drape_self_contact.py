@@ -72,3 +72,31 @@ def test_late_self_collision_softens_after_its_first_frames(monkeypatch):
     assert set(full) == {(0.5, 0.1, 1.0)}                 # Style3D's own stiffnesses
     assert len(set(soft)) == 1 and np.allclose(soft[0], (0.05, 0.01, 0.1))
     assert self_crossings(late.positions, faces) == 0
+
+
+def test_late_self_collision_resumed_from_the_settle_is_the_whole_run():
+    """simulate(resume=...): the settle before the late self-collision is the run without
+    self-collision frame for frame, so contact-vbd goes on from coarse-vbd's end instead of
+    simulating that settle again; the result is the whole run's, bit for bit."""
+    pos, uv, faces, body, body_faces = _crossed_sheets()
+    common = dict(max_frames=4, min_frames=3, sew_frames=0, grow_end=0, smooth_iterations=0,
+                  strain_limit=0.0, body_friction=0.5)
+    late = dict(self_contact=True, self_contact_last=8, late_soften_after=3)
+    plain = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                     NewtonConfig(**common))
+    assert plain.frames == 4 and plain.velocities.shape == pos.shape
+    whole = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                     NewtonConfig(**common, **late))
+    resumed = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                       NewtonConfig(**common, **late), resume=plain)
+    assert whole.frames == resumed.frames == 12
+    assert np.array_equal(whole.positions, resumed.positions)
+    assert np.array_equal(whole.velocities, resumed.velocities)
+    assert whole.non_static == resumed.non_static and whole.settled == resumed.settled
+    # the collision did work after the resume: the crossings the plain run kept are gone
+    assert self_crossings(plain.positions, faces) >= 10 and self_crossings(resumed.positions, faces) == 0
+    # a run that has no late phase cannot resume
+    import pytest
+    with pytest.raises(ValueError, match="resume"):
+        simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                 NewtonConfig(**common), resume=plain)

@@ -44,7 +44,7 @@ def test_gcd_rule_is_the_default_and_the_coarse_stage_keeps_its_schedule(monkeyp
     assert NewtonConfig().static_threshold_cm == 0.03 and NewtonConfig().static_percent == 1.5
     seen = []
 
-    def fake_simulate(positions, faces, uv, pfaces, bv, bf, attach, cfg, waist_height=None):
+    def fake_simulate(positions, faces, uv, pfaces, bv, bf, attach, cfg, waist_height=None, resume=None):
         seen.append(cfg)
         return newton_solver.SimResult(np.asarray(positions, float), 3, 0.0, True, 0.0)
 

@@ -321,3 +321,47 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     # contact), and no inward waist pull there (it disturbed nearly static garments)
     assert settle.body_friction == 0.5 and coarse.body_friction == 0.0
     assert settle.attach_pull == 0.0 and coarse.attach_pull == cfg.attach_pull > 0
+
+
+def test_contact_vbd_resumes_coarse_vbds_settle(monkeypatch, gcd_sample_dirs):
+    """contact-vbd's settle before its late self-collision is coarse-vbd's: with a shared cache it
+    starts from coarse-vbd's settled state (simulate's resume) instead of simulating that settle
+    again; limited-vbd (another settle) and a cache-less contact-vbd simulate their own."""
+    from gcdts.drape import newton_solver, pipeline
+    from gcdts.drape.boxmesh import build_box_mesh
+    from gcdts.gcd import read_sample
+    from gcdts.gcd.body import read_body
+
+    calls = []
+
+    def simulate(positions, faces, panel_uv, panel_faces, bv, bf, attach, config, **kw):
+        calls.append((config.self_contact, kw.get("resume")))
+        p = np.asarray(positions, float)
+        return newton_solver.SimResult(p + 0.01 * len(calls), 40, 0.0, True, 0.0,
+                                       velocities=np.zeros_like(p))
+
+    monkeypatch.setattr(newton_solver, "simulate", simulate)
+    d = gcd_sample_dirs[0]
+    box = build_box_mesh(read_sample(d).pattern, 1.0)
+    body = read_body(next(d.glob("*.obj")))
+    rest = pipeline.rest_coordinates(box) / 100.0
+    attach = box.labelled_vertices("lower_interface")
+
+    def run(recipe, cache):
+        cfg = newton_solver.NewtonConfig(**pipeline.RECIPES[recipe])
+        return pipeline._coarse_then_fine(box, rest, attach, body.vertices, body.faces, cfg,
+                                          None, cache)
+
+    cache: dict = {}
+    settle, info = run("coarse-vbd", cache)
+    assert not info["settle_resumed"] and settle.frames == 80     # coarse 40 + settle 40
+    _, info = run("contact-vbd", cache)
+    assert info["settle_resumed"] and info["reused"]
+    prior = calls[-1][1]
+    # resumed from coarse-vbd's settle itself (its own frames, not the coarse ones added)
+    assert calls[-1][0] and prior is not None and prior.frames == 40
+    assert np.array_equal(prior.positions, settle.positions)
+    _, info = run("limited-vbd", cache)
+    assert not info["settle_resumed"] and calls[-1][1] is None
+    _, info = run("contact-vbd", None)
+    assert not info["settle_resumed"] and calls[-1][1] is None

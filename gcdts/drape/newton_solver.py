@@ -174,6 +174,7 @@ class SimResult:
     non_static: float = float("nan")   # share of vertices that moved > static_threshold_cm in
                                        # the last frame (GCD's static test; settled: < 1.5%)
     history: list | None = None   # per frame: (p50, p95, p99, max) speed m/s, argmax vertex
+    velocities: np.ndarray | None = None   # [n, 3] m/s at the end (what a resumed run starts from)
 
 
 def _define_kernels(wp):
@@ -333,7 +334,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
              panel_faces: np.ndarray, body_vertices: np.ndarray, body_faces: np.ndarray,
              attach: np.ndarray, config: NewtonConfig | None = None,
              waist_height: float | None = None,
-             progress=None, history: list | None = None) -> SimResult:
+             progress=None, history: list | None = None,
+             resume: SimResult | None = None) -> SimResult:
     """Drape a sewn mesh on a body.
 
     ``positions`` [n, 3] m initial (welded) vertices; ``faces`` [F, 3] into them;
@@ -342,6 +344,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     ``body_faces`` [G, 3]; ``attach`` [A] welded ids held at the waist (may be empty);
     ``waist_height`` (m): the body's waist level the attached ring is moved to (its median
     height; the ring keeps its shape) while the body grows, as GCD's drapes end near it.
+
+    ``resume``: the result of a run with the same arguments and config except that its cloth
+    self-collision was off (the settle before a late self-collision, ``self_contact_last``, is
+    that run frame for frame): this run starts its late self-collision from that result's end
+    (positions, velocities, frame) instead of simulating the settle again. The step depends on
+    nothing but the state (Style3D keeps no solver state between steps; the body is at full
+    size), so the result is the one the whole run gives, bit for bit on the CPU (tested).
     """
     cfg = config or NewtonConfig()
     wp = _warp()
@@ -367,6 +376,11 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     late_collision, late_start = None, None      # late_start: the frame before it switched on
     if contacts is not None and cfg.self_contact_last > 0:
         late_collision, solver.collision = solver.collision, None
+    if resume is not None and (late_collision is None or resume.velocities is None
+                               or resume.frames > cfg.max_frames or cfg.grow_end >= resume.frames
+                               or cfg.sew_frames >= resume.frames or cfg.relax_frames > 0):
+        raise ValueError("resume: only a late self-collision (self_contact_last) resumes, from a "
+                         "run with velocities that ended after sewing and growth, within max_frames")
 
     body_faces_i = wp.array(np.asarray(body_faces, np.int32).ravel(), dtype=int)
     mesh = wp.Mesh(points=wp.array(body_start, dtype=wp.vec3), indices=body_faces_i)
@@ -424,7 +438,18 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     relax_from = (cfg.max_frames - cfg.relax_frames + 1
                   if cfg.relax_frames > 0 and cfg.solver == "style3d" else None)
     last_frame = cfg.max_frames + (cfg.self_contact_last if late_collision is not None else 0)
-    for frame in range(1, last_frame + 1):
+    first_frame = 1
+    if resume is not None:
+        # the settle without self-collision ended at resume.frames (static, or at its cap):
+        # go on from there as the whole run would
+        state0.particle_q.assign(wp.array(resume.positions, dtype=wp.vec3))
+        state0.particle_qd.assign(wp.array(resume.velocities, dtype=wp.vec3))
+        prev = state0.particle_q.numpy().copy()
+        late_start = first_frame = resume.frames
+        first_frame += 1
+        mesh.points.assign(wp.array(body_vertices, dtype=wp.vec3))
+        mesh.refit()
+    for frame in range(first_frame, last_frame + 1):
         if late_collision is not None and late_start is None and frame > cfg.max_frames:
             late_start = frame - 1                             # the cap reached while moving
         if late_start is not None and solver.collision is None:
@@ -512,4 +537,5 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         settled = still
     return SimResult(state0.particle_q.numpy().astype(np.float64), frame,
                      time.perf_counter() - t_start, settled, speed, history=history,
-                     non_static=moving)
+                     non_static=moving,
+                     velocities=state0.particle_qd.numpy().astype(np.float64))

@@ -137,6 +137,10 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
 SETTLE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
                       "late_soften_after", "late_soft_scale",
                       "settle_frames", "body_friction")
+# of those, the fields only a late self-collision reads: a settle differing from an earlier one
+# only in them starts its late phase where the earlier one ended (its settle is the same)
+LATE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
+                    "late_soften_after", "late_soft_scale")
 
 
 def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
@@ -187,11 +191,22 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
                      attach_pull=0.0,
                      max_frames=cfg.settle_frames, min_frames=min(20, cfg.settle_frames))
+    # contact-vbd's settle before its late self-collision is coarse-vbd's settle frame for
+    # frame (same config but for the late phase's fields): it goes on from coarse-vbd's end
+    # instead of simulating that settle again (simulate's ``resume``)
+    late = settle.self_contact and settle.self_contact_last > 0
+    skey = ("settle", key, tuple(sorted(replace(
+        settle, **{name: getattr(defaults, name) for name in LATE_ONLY_FIELDS}).to_dict().items())))
+    prior = cache.get(skey) if cache is not None and late else None
     res = simulate(start, box.welded_faces, rest, box.faces, bv, body_faces, attach, settle,
-                   waist_height=None)
+                   waist_height=None, resume=prior)
+    if cache is not None and not settle.self_contact and res.velocities is not None:
+        cache[skey] = replace(res)      # a copy: res.frames gets the coarse frames added below
+    settle_resumed = prior is not None
     info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
             "frames": cres.frames, "settled": cres.settled, "final_speed": cres.final_speed,
-            "seconds": 0.0 if reused else round(cres.seconds, 3), "reused": reused}
+            "seconds": 0.0 if reused else round(cres.seconds, 3), "reused": reused,
+            "settle_resumed": settle_resumed}
     res.frames += cres.frames
     return res, info
 
