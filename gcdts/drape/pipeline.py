@@ -234,7 +234,10 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 # - contact-vbd (second in the default chain, for self intersections only): coarse-vbd whose
 #   full-mesh settle, once static (or at its cap), goes on with Style3D's cloth self-collision
 #   (1.5 mm contact radius) for at most 200 frames, until static again by GCD's rule (at least
-#   10). It shares coarse-vbd's coarse drape. The crossings GCD's self filter counts arise in
+#   10). It shares coarse-vbd's coarse drape, and its settle before the collision is
+#   coarse-vbd's settle frame for frame, so after a coarse-vbd attempt it goes on from that
+#   attempt's end state (simulate's resume; the same drape bit for bit, rand_0BYYF4ET0T) and
+#   costs only its late frames. The crossings GCD's self filter counts arise in
 #   that settle (synth_7_00104: coarse drape 0, carried to the full mesh 0, after the settle
 #   843). Measured on GCD designs that failed for self crossings (docs/draping.md): 3913 -> 13,
 #   1644 -> 16, 1234 -> 0 crossings, at +45 to +75 s; the last one then passed every gate, the
