@@ -100,3 +100,51 @@ def test_late_self_collision_resumed_from_the_settle_is_the_whole_run():
     with pytest.raises(ValueError, match="resume"):
         simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
                  NewtonConfig(**common), resume=plain)
+
+
+def test_late_body_contact_pushes_cloth_out_of_the_body_inside_the_solve():
+    """late_body_contact: Style3D's collision also accumulates the body contact, a penalty of
+    stiff x the vertex's system diagonal along the body normal within late_body_radius, with its
+    Hessian; a vertex farther off is left alone, one inside is pushed out."""
+    import warp as wp
+
+    from gcdts.drape import newton_solver as ns
+
+    ns._warp()
+    # the body: a closed box 1 m wide, top face at y = 0
+    body = np.array([[x, y, z] for x in (-0.5, 0.5) for y in (-1.0, 0.0) for z in (-0.5, 0.5)])
+    import trimesh
+    hull = trimesh.convex.convex_hull(body)
+    mesh = wp.Mesh(points=wp.array(hull.vertices, dtype=wp.vec3),
+                   indices=wp.array(hull.faces.astype(np.int32).ravel(), dtype=int))
+
+    class Fake:
+        def __init__(self, n):
+            self.hess = wp.zeros(n, dtype=wp.mat33)
+            self.calls = 0
+
+        def accumulate_contact_force(self, dt, it, state_in, state_out, contacts, forces, q_prev,
+                                     stiffness=None):
+            self.calls += 1
+
+        def contact_hessian_diagonal(self):
+            return self.hess
+
+    q = np.array([[0.0, 0.002, 0.0],      # 2 mm above the top: within the 5 mm radius
+                  [0.1, 0.02, 0.1],       # 2 cm above: untouched
+                  [0.2, -0.003, 0.0]])    # 3 mm inside
+    fake = Fake(len(q))
+    ns._add_body_penalty(wp, fake, mesh, 0.005, 0.5)
+
+    class St:
+        particle_q = wp.array(q, dtype=wp.vec3)
+
+    forces = wp.zeros(len(q), dtype=wp.vec3)
+    diag = wp.array(np.array([100.0, 100.0, 200.0]), dtype=float)
+    fake.accumulate_contact_force(0.01, 0, St, St, None, forces, St.particle_q, diag)
+    f, h = forces.numpy(), fake.hess.numpy()
+    assert fake.calls == 1                                 # Style3D's own contact still runs
+    assert np.allclose(f[0], [0.0, 0.5 * 100 * 0.003, 0.0], atol=1e-6)
+    assert np.allclose(f[1], 0.0) and np.allclose(h[1], 0.0)
+    assert np.allclose(f[2], [0.0, 0.5 * 200 * 0.008, 0.0], atol=1e-5)
+    assert np.allclose(h[0], np.diag([0.0, 50.0, 0.0]), atol=1e-4)

@@ -143,6 +143,13 @@ class NewtonConfig:
                                       # the garment moving; softened, more garments come
                                       # to rest (docs/draping.md)
     late_soft_scale: float = 0.1
+    late_body_contact: float = 0.0    # > 0: the late self-collision's solve also holds the cloth
+                                      # off the body (a penalty of this x each vertex's system
+                                      # diagonal within late_body_radius of it), so the cloth
+                                      # contact and the body contact are solved together instead
+                                      # of the cloth contact pushing layers into the body for our
+                                      # projection to push back (docs/draping.md); 0: off
+    late_body_radius: float = 0.005   # m
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
@@ -178,7 +185,7 @@ class SimResult:
 
 
 def _define_kernels(wp):
-    global _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel
+    global _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel, _body_penalty_kernel
 
     @wp.kernel
     def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
@@ -267,7 +274,31 @@ def _define_kernels(wp):
             v[i] = wp.vec3(vel[0] * (1.0 - friction), wp.max(vel[1], 0.0),
                            vel[2] * (1.0 - friction))
 
+    @wp.kernel
+    def body_penalty(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), diag: wp.array(dtype=float),
+                     radius: float, stiff: float, forces: wp.array(dtype=wp.vec3),
+                     hessian: wp.array(dtype=wp.mat33)):
+        # the body contact as a term of Style3D's solve (late_body_contact): a vertex closer to
+        # the body than radius (or inside it) is pushed out along the body's normal by a penalty
+        # of stiff x its own system diagonal, the form of Style3D's vertex-triangle contact
+        i = wp.tid()
+        x = q[i]
+        r = wp.mesh_query_point_sign_normal(mesh, x, 0.05)
+        if r.result:
+            p = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
+            d = x - p
+            ld = wp.length(d)
+            dist = ld * r.sign
+            if dist < radius:
+                n = wp.mesh_eval_face_normal(mesh, r.face)
+                if r.sign > 0.0 and ld > 1.0e-7:
+                    n = d / ld
+                k = stiff * diag[i]
+                wp.atomic_add(forces, i, n * (k * (radius - dist)))
+                wp.atomic_add(hessian, i, wp.outer(n, n) * k)
+
     _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel = collide, attach, damp, floor
+    _body_penalty_kernel = body_penalty
 
 
 def use_device(name: str):
@@ -330,6 +361,20 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
     return model, solver
 
 
+def _add_body_penalty(wp, collision, mesh, radius: float, stiff: float):
+    """Make Style3D's cloth ``collision`` add the body contact (``_body_penalty_kernel`` on the
+    warp ``mesh``) to the forces and contact Hessian it accumulates in every iteration."""
+    accumulate = type(collision).accumulate_contact_force
+
+    def with_body(dt, it, state_in, state_out, contacts, forces, q_prev, stiffness=None):
+        accumulate(collision, dt, it, state_in, state_out, contacts, forces, q_prev, stiffness)
+        wp.launch(_body_penalty_kernel, len(state_in.particle_q),
+                  [mesh.id, state_in.particle_q, stiffness, radius, stiff, forces,
+                   collision.contact_hessian_diagonal()])
+
+    collision.accumulate_contact_force = with_body
+
+
 def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
              panel_faces: np.ndarray, body_vertices: np.ndarray, body_faces: np.ndarray,
              attach: np.ndarray, config: NewtonConfig | None = None,
@@ -384,6 +429,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
 
     body_faces_i = wp.array(np.asarray(body_faces, np.int32).ravel(), dtype=int)
     mesh = wp.Mesh(points=wp.array(body_start, dtype=wp.vec3), indices=body_faces_i)
+    if late_collision is not None and cfg.late_body_contact > 0:
+        _add_body_penalty(wp, late_collision, mesh, cfg.late_body_radius, cfg.late_body_contact)
 
     # Start outside the (smoothed) body.
     q = wp.array(positions, dtype=wp.vec3)

@@ -135,12 +135,13 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
 # NewtonConfig fields that only the full-mesh settle of a coarse recipe reads: the coarse stage
 # runs with their defaults (and its cached drape is shared across recipes that differ in them)
 SETTLE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
-                      "late_soften_after", "late_soft_scale",
-                      "settle_frames", "body_friction")
+                      "late_soften_after", "late_soft_scale", "late_body_contact",
+                      "late_body_radius", "settle_frames", "body_friction")
 # of those, the fields only a late self-collision reads: a settle differing from an earlier one
 # only in them starts its late phase where the earlier one ended (its settle is the same)
 LATE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
-                    "late_soften_after", "late_soft_scale")
+                    "late_soften_after", "late_soft_scale", "late_body_contact",
+                    "late_body_radius")
 
 
 def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
