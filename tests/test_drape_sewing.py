@@ -140,7 +140,7 @@ def test_recipes_are_chosen_by_the_failure_kind_not_the_message(monkeypatch):
     from gcdts.drape.metrics import FAILURE_KINDS, DrapeQuality
     for outcomes, tried in [((("stretch", "edges too long"), None), ["coarse-vbd", "limited-vbd"]),
                             ((("body", "only 92.0% of edges within ±10% of rest length"), None),
-                             ["coarse-vbd", "soft-vbd"]),
+                             ["coarse-vbd", "contact-vbd"]),
                             ((("fell", "only 92.0% of edges within ±10% of rest length"), None),
                              ["coarse-vbd", "soft-vbd"])]:
         drape, calls = _fake_drape(pipeline, outcomes)
@@ -156,7 +156,7 @@ def test_recipes_are_chosen_by_the_failure_kind_not_the_message(monkeypatch):
 def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch):
     """drape_with_recipes: the first recipe always; a later one only when a gate it targets was
     missed by the first drape (limited-vbd and staged for stretch / settling, soft-vbd and snap
-    for body crossings and falls, contact-vbd for self-intersections, hang-vbd for falls); the first drape that
+    for body crossings and falls, contact-vbd for self-intersections and body crossings, hang-vbd for falls); the first drape that
     passes is kept, else the first one; every attempt is recorded."""
     from gcdts.drape import pipeline
 
@@ -168,8 +168,10 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             ((STRETCH, None), True, [cv, lv], 2.0, lv),
             ((STRETCH, STRETCH, None), True, [cv, lv, "staged"], 3.0, "staged"),
             ((STRETCH, STRETCH, STRETCH), True, [cv, lv, "staged"], 1.0, cv),
-            ((BODY, None), True, [cv, sv], 2.0, sv),
-            ((BODY, BODY, None), True, [cv, sv, "snap"], 3.0, "snap"),
+            # body crossings: contact-vbd (its solve holds the cloth off the body) first
+            ((BODY, None), True, [cv, ct], 2.0, ct),
+            ((BODY, BODY, None), True, [cv, ct, sv], 3.0, sv),
+            ((BODY, BODY, BODY, None), True, [cv, ct, sv, "snap"], 4.0, "snap"),
             # the first drape's misses choose: body crossings a fallback made do not add the
             # recipes for them
             ((UNSETTLED, BODY, BODY, None), True, [cv, lv, "staged"], 1.0, cv),
@@ -220,7 +222,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             assert (c.solver, c.coarse_spacing, c.bend_ke, c.coarse_frames, c.coarse_damping,
                     c.strain_limit) == ("vbd", 2.0, 0.1, 300, 0.01, 0.05)
 
-    # contact-vbd is the fallback for self-intersections only, tried second: a self failure
+    # contact-vbd is the fallback for self-intersections (and body crossings), tried second: a self failure
     # that first shows after a stretch failure's fallback does not go back to it
     for outcomes, tried, kept in [((SELF, None), [cv, ct], 2.0),
                                   ((STRETCH, SELF, SELF), [cv, lv, "staged"], 1.0),
@@ -233,7 +235,9 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             c = calls[tried.index(ct)]
             assert c.self_contact and (c.solver, c.coarse_spacing, c.strain_limit,
                                        c.self_contact_last, c.style3d_contact_radius,
-                                       c.late_soften_after) == ("vbd", 3.0, 0.0, 200, 0.0015, 60)
+                                       c.late_soften_after, c.late_body_contact,
+                                       c.late_body_radius) == ("vbd", 3.0, 0.0, 200, 0.0015, 60,
+                                                               0.5, 0.005)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))

@@ -255,6 +255,13 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   and at full strength kept whole garments moving (rand_0BYYF4ET0T: 14.5% still moving after
 #   200 frames; softened it is static 87 late frames in, 382 crossings, passing every gate;
 #   docs/draping.md "The late self-collision's jolt").
+#   Its solve also holds the cloth off the body (late_body_contact 0.5): the cloth contact
+#   pushed layers caught between arm and torso into the body, our projection after the step
+#   pushed them back out, and they slid down the gap, stretched across the arm; solved together,
+#   the layers part along the body. The three designs it had left with body crossings tried
+#   (rand_00YONAPXZE 71 -> 10, rand_1CD3YYRON6 39 -> 0, rand_34PN3WYU4G 49 -> 7) then passed
+#   every gate, self crossings 13 / 14 / 2 (docs/draping.md). For that it is tried for body
+#   crossings too.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -266,7 +273,8 @@ LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
-               "style3d_contact_radius": 0.0015, "late_soften_after": 60}
+               "style3d_contact_radius": 0.0015, "late_soften_after": 60,
+               "late_body_contact": 0.5}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
            "contact-vbd": CONTACT_VBD}
@@ -286,7 +294,8 @@ DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "limited-vbd", "staged", "soft-v
 # softer, finer soft-vbd resting ones (5 of 22).
 # Since the resting gate was dropped (issue 16), soft-vbd, snap and hang-vbd, measured on resting
 # failures, are tried for drapes that fell and (soft-vbd, snap: a different start, not yet
-# measured on such failures) for body crossings; "self" goes to contact-vbd.
+# measured on such failures) for body crossings, after contact-vbd, which is tried for "self"
+# and (since its solve holds the cloth off the body) "body".
 RECIPE_TARGETS = {
     "coarse-vbd": {"blew up", "seam", "inside", "stretch", "body", "self", "fell", "settle",
                    "other"},
@@ -295,7 +304,7 @@ RECIPE_TARGETS = {
     "soft-vbd": {"fell", "body"},
     "snap": {"fell", "body"},
     "hang-vbd": {"fell"},
-    "contact-vbd": {"self"},
+    "contact-vbd": {"self", "body"},
 }
 
 
