@@ -1,6 +1,6 @@
 """Draping benchmark: fidelity to GCD's own sims, solver comparison, success rate and speed.
 
-    python tools/bench_drape.py fidelity [--solver newton|blender|both] [--recipes A,B] [--samples DIR]
+    python tools/bench_drape.py fidelity [--solver newton|blender|both] [--recipes A,B] [--chain] [--samples DIR]
     python tools/bench_drape.py manifest RUN_DIR      # a `gcdts drape` run: success, reasons, speed
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
@@ -66,13 +66,14 @@ def fidelity(args):
     from gcdts.drape.boxmesh import box_mesh_from_sample
     from gcdts.drape.metrics import BodySDF, fidelity as fid, measure
     from gcdts.drape.newton_solver import NewtonConfig
-    from gcdts.drape.pipeline import RECIPES, check_recipes, drape_box_mesh
+    from gcdts.drape.pipeline import RECIPES, check_recipes, drape_box_mesh, drape_with_recipes
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_sample_body
 
     # newton: the drape recipes (gcdts.drape.pipeline.RECIPES); the pipeline keeps the first
     # that passes every gate
-    newton = [f"newton {name}" for name in check_recipes(args.recipes or list(RECIPES))]
+    newton = ([f"newton {name}" for name in check_recipes(args.recipes or list(RECIPES))]
+              if not args.chain else ["newton chain"])
     solvers = {"newton": newton, "blender": ["blender"], "both": newton + ["blender"]}[args.solver]
     print(f"# fidelity to GCD's sims ({_load()})\n")
     print("| sample | vertices | solver | Chamfer cm | median vertex cm | p90 vertex cm | "
@@ -103,9 +104,19 @@ def fidelity(args):
             t0 = time.perf_counter()
             if solver.startswith("newton"):
                 waist = s.measurements.get("_waist_level")
-                cfg = NewtonConfig(**RECIPES[solver.split()[1]])
-                r = drape_box_mesh(box, body.vertices, body.faces, sdf=sdf, config=cfg,
-                                   waist_level_cm=None if waist is None else waist + body.y_shift_cm)
+                waist = None if waist is None else waist + body.y_shift_cm
+                if solver == "newton chain":
+                    # what `gcdts drape` keeps: the default recipes in turn (--recipes chooses)
+                    r = drape_with_recipes(box, body.vertices, body.faces, sdf=sdf,
+                                           waist_level_cm=waist,
+                                           **({"recipes": args.recipes} if args.recipes else {}))
+                    print(f"<!-- {d.name}: kept {r.solver['recipe']}; attempts "
+                          + ", ".join(f"{a['recipe']} {a.get('seconds') or 0:.0f} s"
+                                      for a in r.solver["attempts"]) + " -->", flush=True)
+                else:
+                    cfg = NewtonConfig(**RECIPES[solver.split()[1]])
+                    r = drape_box_mesh(box, body.vertices, body.faces, sdf=sdf, config=cfg,
+                                       waist_level_cm=waist)
                 verts, q = r.vertices, r.quality
             else:
                 verts, q, _ = run_blender(box, body)
@@ -272,6 +283,9 @@ def main():
     f.add_argument("--solver", choices=["newton", "blender", "both"], default="newton")
     f.add_argument("--samples", default=str(SAMPLES))
     f.add_argument("--recipes", default=None, help="comma-separated drape recipes (default: all)")
+    f.add_argument("--chain", action="store_true",
+                   help="drape as `gcdts drape` does: the recipes in turn until one passes "
+                        "(the default chain, or --recipes in that order); one row per sample")
     f.add_argument("--only", default=None, help="comma-separated sample ids (default: all)")
     m = sub.add_parser("manifest")
     m.add_argument("run")
