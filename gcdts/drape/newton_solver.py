@@ -492,8 +492,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         state0.particle_q.assign(wp.array(resume.positions, dtype=wp.vec3))
         state0.particle_qd.assign(wp.array(resume.velocities, dtype=wp.vec3))
         prev = state0.particle_q.numpy().copy()
-        late_start = first_frame = resume.frames
-        first_frame += 1
+        late_start = resume.frames
+        first_frame = late_start + 1
         mesh.points.assign(wp.array(body_vertices, dtype=wp.vec3))
         mesh.refit()
     for frame in range(first_frame, last_frame + 1):

@@ -232,7 +232,7 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   creeping inward when the other recipes stopped hang closer to the body, as GCD's do (a
 #   gored dress's skirt 10.3 -> 7.1 cm from the body in the 3 cm stage; GCD's own sim 5.2 cm);
 #   about three times soft-vbd's time.
-# - contact-vbd (second in the default chain, for self intersections only): coarse-vbd whose
+# - contact-vbd (second in the default chain, for self intersections and body crossings): coarse-vbd whose
 #   full-mesh settle, once static (or at its cap), goes on with Style3D's cloth self-collision
 #   (1.5 mm contact radius) for at most 200 frames, until static again by GCD's rule (at least
 #   10). It shares coarse-vbd's coarse drape, and its settle before the collision is
