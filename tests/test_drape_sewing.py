@@ -161,8 +161,10 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "contact-vbd", "limited-vbd", "staged", "soft-vbd", "snap"]
+    assert order == ["coarse-vbd", "contact-vbd", "contact-plain-vbd", "limited-vbd", "staged",
+                     "soft-vbd", "snap"]
     cv, lv, sv, hv, ct = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd", "contact-vbd"
+    cp = "contact-plain-vbd"
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, [cv], 1.0, cv),
             ((STRETCH, None), True, [cv, lv], 2.0, lv),
@@ -175,9 +177,10 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             # the first drape's misses choose: body crossings a fallback made do not add the
             # recipes for them
             ((UNSETTLED, BODY, BODY, None), True, [cv, lv, "staged"], 1.0, cv),
-            ((SELF, BODY, None), True, [cv, ct], 1.0, cv),
+            ((SELF, BODY, None), True, [cv, ct, cp], 3.0, cp),
             ((SELF, None), True, [cv, ct], 2.0, ct),
-            ((SELF, SELF, None), True, [cv, ct], 1.0, cv),   # nothing else targets self
+            ((SELF, SELF, None), True, [cv, ct, cp], 3.0, cp),
+            ((SELF, SELF, SELF), True, [cv, ct, cp], 1.0, cv),   # nothing else targets self
             ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
@@ -203,7 +206,9 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         assert "snap" not in by or by["snap"].sew_frames == 0
         assert ct not in by or (by[ct].solver == "vbd" and by[ct].self_contact
                                 and by[ct].coarse_spacing == 3.0 and by[ct].strain_limit == 0.0)
-        assert all(c.self_contact == (name == ct) for name, c in by.items())
+        assert all(c.self_contact == (name in (ct, cp)) for name, c in by.items())
+        assert ct not in by or by[ct].late_body_contact == 0.5
+        assert cp not in by or (by[cp].late_body_contact == 0.0 and by[cp].self_contact_last == 200)
         assert "soft-vbd" not in by or (by["soft-vbd"].solver == "vbd"
                                         and by["soft-vbd"].coarse_spacing == 2.0
                                         and by["soft-vbd"].bend_ke == 0.1)
@@ -226,7 +231,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
     # that first shows after a stretch failure's fallback does not go back to it
     for outcomes, tried, kept in [((SELF, None), [cv, ct], 2.0),
                                   ((STRETCH, SELF, SELF), [cv, lv, "staged"], 1.0),
-                                  ((SELF, SELF), [cv, ct], 1.0)]:
+                                  ((SELF, SELF, SELF), [cv, ct, cp], 1.0)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
         r = pipeline.drape_with_recipes(None, None, None, sdf=object())
@@ -365,6 +370,9 @@ def test_contact_vbd_resumes_coarse_vbds_settle(monkeypatch, gcd_sample_dirs):
     # resumed from coarse-vbd's settle itself (its own frames, not the coarse ones added)
     assert calls[-1][0] and prior is not None and prior.frames == 40
     assert np.array_equal(prior.positions, settle.positions)
+    # contact-plain-vbd after it: coarse-vbd's settle again, not contact-vbd's end
+    _, info = run("contact-plain-vbd", cache)
+    assert info["settle_resumed"] and calls[-1][1] is prior
     _, info = run("limited-vbd", cache)
     assert not info["settle_resumed"] and calls[-1][1] is None
     _, info = run("contact-vbd", None)

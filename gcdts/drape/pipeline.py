@@ -262,6 +262,12 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   (rand_00YONAPXZE 71 -> 10, rand_1CD3YYRON6 39 -> 0, rand_34PN3WYU4G 49 -> 7) then passed
 #   every gate, self crossings 13 / 14 / 2 (docs/draping.md). For that it is tried for body
 #   crossings too.
+# - contact-plain-vbd (third, for self intersections): contact-vbd without the body contact in
+#   its solve (the body left to the projection after each step; contact-vbd before it had the
+#   body contact). Garments differ in which of the two comes to rest: on the first 14 of the 100
+#   designs, contact-vbd passed 8 of the 10 it was tried on, this one 6, together all 10
+#   (rand_1LVXR8X01T and rand_2HXLUWKM2G pass only without the body contact). It resumes
+#   coarse-vbd's settle too, so it costs its late frames only.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -275,13 +281,15 @@ HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
                "style3d_contact_radius": 0.0015, "late_soften_after": 60,
                "late_body_contact": 0.5}
+CONTACT_PLAIN_VBD = {**CONTACT_VBD, "late_body_contact": 0.0}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
-           "contact-vbd": CONTACT_VBD}
+           "contact-vbd": CONTACT_VBD, "contact-plain-vbd": CONTACT_PLAIN_VBD}
 # hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
 # run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
 # (docs/benchmarks.md), at 4-10 min each
-DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "limited-vbd", "staged", "soft-vbd", "snap")
+DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "contact-plain-vbd", "limited-vbd", "staged",
+                   "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when the first drape made missed a gate of a kind it can
 # fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
 # counts as "other"). Only the first drape's kinds count: the fallbacks were measured on what
@@ -305,6 +313,7 @@ RECIPE_TARGETS = {
     "snap": {"fell", "body"},
     "hang-vbd": {"fell"},
     "contact-vbd": {"self", "body"},
+    "contact-plain-vbd": {"self"},
 }
 
 
