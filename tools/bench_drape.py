@@ -254,23 +254,26 @@ def _acceptance_tables(recs, done, failed):
               f"| {_pcts(sc)} | {sum(1 for x in sc if x is not None and x > MAX_SELF_CROSSINGS)} | "
               + (f"{np.median(med):.2f} / {np.percentile(med, 90):.2f} / {med.max():.2f}" if len(med) else "–")
               + f" | {np.median(st) if st else float('nan'):.3f} |")
-    # the self-contact fallback: self crossings of the attempt before it and its own
-    rows = []
-    for r in recs:
-        atts = _attempts(r)
-        ct = [a for a in atts if a.get("recipe") == "contact-vbd" and "self_crossings" in a]
-        first = [a for a in atts if "self_crossings" in a]
-        if ct and first:
-            rows.append((r["id"], first[0]["self_crossings"], ct[0]["self_crossings"],
-                         ct[0].get("body_crossings"), ct[0].get("ok"), ct[0].get("failure_kinds"),
-                         ct[0].get("seconds"), first[0].get("seconds")))
-    if rows:
-        print("\n| garment (contact-vbd tried) | self before | self after | body after | passed | "
-              "missed | seconds contact-vbd | seconds first attempt |\n|---|---|---|---|---|---|---|---|")
+    # the self-contact fallbacks: self crossings of the first attempt and each one's own
+    for recipe in ("contact-vbd", "contact-plain-vbd"):
+        rows = []
+        for r in recs:
+            atts = _attempts(r)
+            ct = [a for a in atts if a.get("recipe") == recipe and "self_crossings" in a]
+            first = [a for a in atts if "self_crossings" in a]
+            if ct and first:
+                rows.append((r["id"], first[0]["self_crossings"], ct[0]["self_crossings"],
+                             ct[0].get("body_crossings"), ct[0].get("ok"),
+                             ct[0].get("failure_kinds"), ct[0].get("seconds"),
+                             first[0].get("seconds")))
+        if not rows:
+            continue
+        print(f"\n| garment ({recipe} tried) | self before | self after | body after | passed | "
+              f"missed | seconds {recipe} | seconds first attempt |\n|---|---|---|---|---|---|---|---|")
         for row in rows:
             print("| " + " | ".join(str(x) for x in row) + " |")
         before, after = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
-        print(f"\ncontact-vbd on {len(rows)}: self crossings median {np.median(before):.0f} → "
+        print(f"\n{recipe} on {len(rows)}: self crossings median {np.median(before):.0f} → "
               f"{np.median(after):.0f}, passed {sum(bool(r[4]) for r in rows)}; time "
               f"{np.median([r[6] or 0 for r in rows]) / max(1e-9, np.median([r[7] or 0 for r in rows])):.1f}× "
               "the first attempt's (medians)")
