@@ -187,22 +187,33 @@ class SimResult:
 def _define_kernels(wp):
     global _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel, _body_penalty_kernel
 
-    @wp.kernel
-    def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
-                thickness: float, friction: float, max_dist: float,
-                x_prev: wp.array(dtype=wp.vec3), mu: float):
-        i = wp.tid()
-        x = q[i]
+    @wp.func
+    def body_point(mesh: wp.uint64, x: wp.vec3, max_dist: float):
+        # the body point closest to x, the outward direction there and x's signed distance
+        # (negative inside); the distance is max_dist when no body point is that close
+        p = x
+        n = wp.vec3(0.0, 1.0, 0.0)
+        dist = max_dist
         r = wp.mesh_query_point_sign_normal(mesh, x, max_dist)
         if r.result:
             p = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
             d = x - p
             ld = wp.length(d)
             dist = ld * r.sign
+            n = wp.mesh_eval_face_normal(mesh, r.face)
+            if r.sign > 0.0 and ld > 1.0e-7:
+                n = d / ld
+        return p, n, dist
+
+    @wp.kernel
+    def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
+                thickness: float, friction: float, max_dist: float,
+                x_prev: wp.array(dtype=wp.vec3), mu: float):
+        i = wp.tid()
+        x = q[i]
+        p, n, dist = body_point(mesh, x, max_dist)
+        if dist < max_dist:
             if dist < thickness:
-                n = wp.mesh_eval_face_normal(mesh, r.face)
-                if r.sign > 0.0 and ld > 1.0e-7:
-                    n = d / ld
                 xn = p + n * thickness
                 vel = v[i]
                 vn = wp.dot(vel, n)
@@ -282,17 +293,9 @@ def _define_kernels(wp):
         # the body than radius (or inside it) is pushed out along the body's normal by a penalty
         # of stiff x its own system diagonal, the form of Style3D's vertex-triangle contact
         i = wp.tid()
-        x = q[i]
-        r = wp.mesh_query_point_sign_normal(mesh, x, 0.05)
-        if r.result:
-            p = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
-            d = x - p
-            ld = wp.length(d)
-            dist = ld * r.sign
+        p, n, dist = body_point(mesh, q[i], 0.05)
+        if dist < 0.05:
             if dist < radius:
-                n = wp.mesh_eval_face_normal(mesh, r.face)
-                if r.sign > 0.0 and ld > 1.0e-7:
-                    n = d / ld
                 k = stiff * diag[i]
                 wp.atomic_add(forces, i, n * (k * (radius - dist)))
                 wp.atomic_add(hessian, i, wp.outer(n, n) * k)
