@@ -271,14 +271,25 @@ def test_a_recipe_that_raises_is_recorded_and_the_next_one_runs(monkeypatch):
         pipeline.drape_with_recipes(None, None, None, sdf=object())
 
 
+def _settle_inputs(d):
+    """The first GCD sample's 1 cm box mesh, its body, the panels' rest coordinates (m) and the
+    waist ring: what _coarse_then_fine takes."""
+    from gcdts.drape import pipeline
+    from gcdts.drape.boxmesh import build_box_mesh
+    from gcdts.gcd import read_sample
+    from gcdts.gcd.body import read_body
+
+    box = build_box_mesh(read_sample(d).pattern, 1.0)
+    body = read_body(next(d.glob("*.obj")))
+    return (box, body, pipeline.rest_coordinates(box) / 100.0,
+            box.labelled_vertices("lower_interface"))
+
+
 def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     """coarse-vbd and limited-vbd differ only in the full-mesh settle: with a shared cache the
     second attempt takes the first one's coarse drape instead of simulating it again; another
     coarse spacing simulates its own."""
     from gcdts.drape import newton_solver, pipeline
-    from gcdts.drape.boxmesh import build_box_mesh
-    from gcdts.gcd import read_sample
-    from gcdts.gcd.body import read_body
 
     calls = []
 
@@ -287,11 +298,7 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
         return newton_solver.SimResult(np.asarray(positions, float), 3, 0.0, True, 0.0)
 
     monkeypatch.setattr(newton_solver, "simulate", simulate)
-    d = gcd_sample_dirs[0]
-    box = build_box_mesh(read_sample(d).pattern, 1.0)
-    body = read_body(next(d.glob("*.obj")))
-    rest = pipeline.rest_coordinates(box) / 100.0
-    attach = box.labelled_vertices("lower_interface")
+    box, body, rest, attach = _settle_inputs(gcd_sample_dirs[0])
     cache: dict = {}
     infos = []
     for recipe in ("coarse-vbd", "limited-vbd"):
@@ -337,9 +344,6 @@ def test_contact_vbd_resumes_coarse_vbds_settle(monkeypatch, gcd_sample_dirs):
     starts from coarse-vbd's settled state (simulate's resume) instead of simulating that settle
     again; limited-vbd (another settle) and a cache-less contact-vbd simulate their own."""
     from gcdts.drape import newton_solver, pipeline
-    from gcdts.drape.boxmesh import build_box_mesh
-    from gcdts.gcd import read_sample
-    from gcdts.gcd.body import read_body
 
     calls = []
 
@@ -350,11 +354,7 @@ def test_contact_vbd_resumes_coarse_vbds_settle(monkeypatch, gcd_sample_dirs):
                                        velocities=np.zeros_like(p))
 
     monkeypatch.setattr(newton_solver, "simulate", simulate)
-    d = gcd_sample_dirs[0]
-    box = build_box_mesh(read_sample(d).pattern, 1.0)
-    body = read_body(next(d.glob("*.obj")))
-    rest = pipeline.rest_coordinates(box) / 100.0
-    attach = box.labelled_vertices("lower_interface")
+    box, body, rest, attach = _settle_inputs(gcd_sample_dirs[0])
 
     def run(recipe, cache):
         cfg = newton_solver.NewtonConfig(**pipeline.RECIPES[recipe])
