@@ -294,7 +294,10 @@ def main():
     m.add_argument("run")
     _rates.add_flag(m)
     args = ap.parse_args()
-    {"fidelity": fidelity, "manifest": manifest}[args.cmd](args)
+    from gcdts.drape.newton_solver import one_blas_thread
+
+    with one_blas_thread():   # a drape uses one core, as in gcdts drape's workers
+        {"fidelity": fidelity, "manifest": manifest}[args.cmd](args)
 
 
 if __name__ == "__main__":

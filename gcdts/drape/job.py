@@ -152,7 +152,15 @@ def body_and_waist(job: DrapeJob, pattern, payload: dict):
 def drape_task(payload: dict) -> dict:
     """Worker entry: ``payload`` = job fields + ``out``, ``body``, ``body_dirs``, ``spacing``,
     ``use_sample_boxmesh``, ``solver`` (NewtonConfig overrides), ``fallback`` (try the next of
-    ``recipes`` when a drape misses a gate). Returns the manifest record."""
+    ``recipes`` when a drape misses a gate). Returns the manifest record. Runs on one core
+    (numpy's BLAS on one thread: ``newton_solver.one_blas_thread``)."""
+    from gcdts.drape.newton_solver import one_blas_thread
+
+    with one_blas_thread():
+        return _drape(payload)
+
+
+def _drape(payload: dict) -> dict:
     from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
     from gcdts.drape.metrics import BodySDF
     from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options

@@ -304,6 +304,17 @@ def _define_kernels(wp):
     _body_penalty_kernel = body_penalty
 
 
+def one_blas_thread():
+    """A context in which numpy's BLAS / LAPACK (OpenBLAS) runs on one thread: a drape uses one
+    core, and numpy's LAPACK calls on stacks of small matrices (``np.linalg.inv`` / ``det`` of
+    every triangle's 2 x 2 rest matrix, here and in Newton's Style3D builder) wake OpenBLAS's
+    threads once per matrix. On a machine whose cores are all busy (a batch with a worker per
+    core) each wake-up waits for a time slice: one inverse of 25,000 2 x 2 matrices took 24 s,
+    0.017 s on one thread, the same numbers bit for bit (docs/draping.md, "Speed")."""
+    from threadpoolctl import threadpool_limits
+    return threadpool_limits(limits=1, user_api="blas")
+
+
 def use_device(name: str):
     """Make Warp's device ``name`` the default for this process's drapes (each worker drapes one
     garment at a time); ValueError naming the devices Warp sees when it has no such device."""

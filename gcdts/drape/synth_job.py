@@ -25,7 +25,15 @@ def synth_task(payload: dict) -> dict:
     """Worker entry: ``payload`` = ``id``, ``seed``, ``out``, optional ``family``, ``spacing``,
     ``solver`` (NewtonConfig overrides), ``fallback`` (try the next of ``recipes`` when a
     drape misses a gate), ``keep_failed``. Returns the manifest record; raises
-    (DrapeError with its quality) when the drape misses a gate."""
+    (DrapeError with its quality) when the drape misses a gate. Runs on one core (numpy's BLAS
+    on one thread: ``newton_solver.one_blas_thread``)."""
+    from gcdts.drape.newton_solver import one_blas_thread
+
+    with one_blas_thread():
+        return _synth(payload)
+
+
+def _synth(payload: dict) -> dict:
     from gcdts.bodies import sample_body, write_body
     from gcdts.dataset.store import atomic_write_json, derive_seed, open_dataset, sha256_file
     from gcdts.drape.boxmesh import build_box_mesh
