@@ -2,11 +2,18 @@
 
     python tools/bench_drape.py fidelity [--solver newton|blender|both] [--recipes A,B] [--chain] [--samples DIR]
     python tools/bench_drape.py manifest RUN_DIR      # a `gcdts drape` run: success, reasons, speed
+    python tools/bench_drape.py blas [--busy N]       # numpy's LAPACK on the rest matrices, threads
+    python tools/bench_drape.py profile -- DRAPE_ARGS # one `gcdts drape` in-process: seconds per kernel
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
 ``_sim.ply`` (same vertex order): Chamfer distance (mean of both directions' mean nearest
 distances), median and 90th-percentile per-vertex distance, seconds, and the quality gates.
-GCD's own sims are measured against the same gates. ``manifest`` summarises a batch run. Prints
+GCD's own sims are measured against the same gates. ``manifest`` summarises a batch run.
+``blas`` times numpy's batched 2 x 2 inverse / determinant / eigh of a GCD sample's triangle rest
+matrices with OpenBLAS's default threads and on one thread (``one_blas_thread``, what a drape
+uses), on an idle machine and with every core kept busy (a batch with a worker per core), side by
+side. ``profile`` runs ``gcdts drape DRAPE_ARGS`` in this process and prints the seconds spent in
+each Warp kernel (CPU launches are synchronous) and cProfile's top functions. Prints
 Markdown tables; timings depend on the machine's load (printed with ``uptime``'s load average).
 """
 
@@ -153,6 +160,99 @@ def _short(message: str) -> str:
     return m
 
 
+def _spin():
+    while True:
+        pass
+
+
+def blas(args):
+    """Side by side: default OpenBLAS threads vs one thread, idle vs --busy spinning processes."""
+    import multiprocessing as mp
+    from threadpoolctl import threadpool_info
+    from gcdts.drape.newton_solver import one_blas_thread
+    from gcdts.drape.sewing import edge_matrices_2d
+    from gcdts.gcd import read_sample
+
+    folder = sorted(Path(args.samples).glob("rand_*"))[0]
+    s = read_sample(folder)
+    d = edge_matrices_2d(np.asarray(s.uv2d, np.float64), np.asarray(s.faces))
+    d = d[np.abs(np.linalg.det(d)) > 0]
+    gram = np.transpose(d, (0, 2, 1)) @ d
+    threads = [p["num_threads"] for p in threadpool_info() if p["user_api"] == "blas"]
+
+    def once():
+        t = time.perf_counter()
+        out = (np.linalg.inv(d), np.linalg.det(d), np.linalg.eigh(gram)[0])
+        return time.perf_counter() - t, out
+
+    print(f"<!-- {_load()}; {len(d)} rest matrices of {folder.name}; OpenBLAS threads {threads} -->")
+    print("| cores kept busy | default threads: s | one thread: s | ratio | same numbers |")
+    print("|---|---|---|---|---|")
+    busy = sorted({0, args.busy})
+    for n in busy:
+        procs = [mp.Process(target=_spin, daemon=True) for _ in range(n)]
+        for p in procs:
+            p.start()
+        time.sleep(0.5)
+        try:
+            dflt = []
+            one = []
+            for _ in range(args.repeat):
+                t, a = once()
+                dflt.append(t)
+                with one_blas_thread():
+                    t, b = once()
+                one.append(t)
+                same = all(np.array_equal(x, y) for x, y in zip(a, b))
+        finally:
+            for p in procs:
+                p.terminate()
+        print(f"| {n} | {np.median(dflt):.3f} | {np.median(one):.4f} | "
+              f"{np.median(dflt) / max(np.median(one), 1e-9):.0f}x | {same} |")
+
+
+def profile(args):
+    """One `gcdts drape` in this process, seconds per Warp kernel and cProfile's top functions."""
+    import cProfile
+    import pstats
+    import warp as wp
+    from gcdts.cli import main as gcdts_main
+
+    spent, calls = collections.defaultdict(float), collections.Counter()
+    launch = wp.launch
+
+    def timed(kernel, *a, **k):
+        t = time.perf_counter()
+        try:
+            return launch(kernel, *a, **k)
+        finally:
+            key = getattr(kernel, "key", str(kernel)).replace("_define_kernels__locals__", "gcdts:")
+            spent[key] += time.perf_counter() - t
+            calls[key] += 1
+
+    wp.launch = timed
+    prof = cProfile.Profile()
+    t0 = time.perf_counter()
+    prof.enable()
+    try:
+        gcdts_main(["drape", "--workers", "0", *args.drape_args], standalone_mode=False)
+    except SystemExit as exc:          # gcdts drape exits 1 when the garment failed
+        print(f"<!-- gcdts drape exited {exc.code} -->")
+    finally:
+        prof.disable()
+        wp.launch = launch
+    total = time.perf_counter() - t0
+    print(f"<!-- {_load()} -->")
+    print(f"total {total:.1f} s, in Warp kernels {sum(spent.values()):.1f} s\n")
+    print("| kernel | seconds | share | launches | ms per launch |")
+    print("|---|---|---|---|---|")
+    for key, sec in sorted(spent.items(), key=lambda kv: -kv[1])[:args.top]:
+        print(f"| {key} | {sec:.1f} | {100 * sec / total:.0f}% | {calls[key]} | "
+              f"{1e3 * sec / calls[key]:.2f} |")
+    print()
+    pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(args.top)
+
+
 def manifest(args):
     from gcdts.dataset.store import Manifest
     recs = list(Manifest(Path(args.run) / "manifest.jsonl").latest().values())
@@ -293,11 +393,24 @@ def main():
     m = sub.add_parser("manifest")
     m.add_argument("run")
     _rates.add_flag(m)
+    b = sub.add_parser("blas")
+    b.add_argument("--samples", default=str(SAMPLES))
+    b.add_argument("--busy", type=int, default=os.cpu_count() or 1,
+                   help="spinning processes for the busy rows [default: one per core]")
+    b.add_argument("--repeat", type=int, default=3)
+    p = sub.add_parser("profile")
+    p.add_argument("--top", type=int, default=25)
+    p.add_argument("drape_args", nargs=argparse.REMAINDER,
+                   help="after --: gcdts drape's arguments (inputs, --out, --body-dir, ...)")
     args = ap.parse_args()
+    if getattr(args, "drape_args", None) and args.drape_args[0] == "--":
+        args.drape_args = args.drape_args[1:]
+    if args.cmd == "blas":
+        return blas(args)
     from gcdts.drape.newton_solver import one_blas_thread
 
     with one_blas_thread():   # a drape uses one core, as in gcdts drape's workers
-        {"fidelity": fidelity, "manifest": manifest}[args.cmd](args)
+        {"fidelity": fidelity, "manifest": manifest, "profile": profile}[args.cmd](args)
 
 
 if __name__ == "__main__":
