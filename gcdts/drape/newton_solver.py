@@ -309,8 +309,9 @@ def one_blas_thread():
     core, and numpy's LAPACK calls on stacks of small matrices (``np.linalg.inv`` / ``det`` of
     every triangle's 2 x 2 rest matrix, here and in Newton's Style3D builder) wake OpenBLAS's
     threads once per matrix. On a machine whose cores are all busy (a batch with a worker per
-    core) each wake-up waits for a time slice: one inverse of 25,000 2 x 2 matrices took 24 s,
-    0.017 s on one thread, the same numbers bit for bit (docs/draping.md, "Speed")."""
+    core) each wake-up waits for a time slice: inv, det and eigh of the 66,623 rest matrices of
+    GCD's gored dress took 291 s with every core busy, 0.36 s on one thread, the same numbers bit
+    for bit (``tools/bench_drape.py blas``; docs/draping.md, "Speed")."""
     from threadpoolctl import threadpool_limits
     return threadpool_limits(limits=1, user_api="blas")
 
