@@ -195,15 +195,14 @@ def blas(args):
             p.start()
         time.sleep(0.5)
         try:
-            dflt = []
-            one = []
+            dflt, one, same = [], [], True
             for _ in range(args.repeat):
                 t, a = once()
                 dflt.append(t)
                 with one_blas_thread():
                     t, b = once()
                 one.append(t)
-                same = all(np.array_equal(x, y) for x, y in zip(a, b))
+                same &= all(np.array_equal(x, y) for x, y in zip(a, b))
         finally:
             for p in procs:
                 p.terminate()
