@@ -24,8 +24,10 @@ from gcdts.cli.options import check_executor, executor_options, shard_option
 @click.option("--workers", type=int, default=1, show_default=True,
               help="Worker subprocesses (crash-isolated, per-sample --timeout); 0: in this "
                    "process. Each drape uses one core.")
-@click.option("--timeout", "timeout_s", type=float, default=900, show_default=True,
-              help="Per-sample time limit in seconds (worker pool only).")
+@click.option("--timeout", "timeout_s", type=float, default=3600, show_default=True,
+              help="Per-sample time limit in seconds (worker pool only): a guard against a hung "
+                   "drape, not a budget: with a worker per core some GCD designs take over 15 "
+                   "minutes through the default recipes (docs/benchmarks.md, Draping).")
 @click.option("--skip-failed", is_flag=True, help="Do not retry samples that failed before.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
