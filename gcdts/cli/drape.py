@@ -6,7 +6,8 @@ import sys
 
 import click
 
-from gcdts.cli.options import check_executor, executor_options, run_config_options, shard_option
+from gcdts.cli.options import (check_executor, drape_timeout_option, executor_options,
+                               run_config_options, shard_option)
 
 
 def run_jobs(jobs, payload_base: dict, out, *, workers: int, timeout_s: float, stage: str,
@@ -137,10 +138,7 @@ def solver_options(command):
 @click.option("--workers", type=int, default=1, show_default=True,
               help="Worker subprocesses (crash-isolated, per-sample --timeout); 0: in this "
                    "process. Each drape uses one core.")
-@click.option("--timeout", "timeout_s", type=float, default=3600, show_default=True,
-              help="Per-garment time limit in seconds (worker pool only): a guard against a hung "
-                   "drape, not a budget: with a worker per core some GCD designs take over 15 "
-                   "minutes through the default recipes (docs/benchmarks.md, Draping).")
+@drape_timeout_option("garment")
 @click.option("--skip-failed", is_flag=True, help="Do not retry garments that failed before.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection "

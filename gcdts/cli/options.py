@@ -22,6 +22,22 @@ def shard_option(what: str):
                              "docs/cluster.md.")
 
 
+DRAPE_TIMEOUT_S = 3600.0
+
+
+def drape_timeout_option(what: str):
+    """``--timeout`` of the drape stages (``drape``, ``synth``): seconds per ``what`` (garment,
+    sample) in the worker pool. A guard against a hung drape, not a budget: with a worker per
+    core some drapes take over 15 minutes (up to 32) through the default recipes
+    (docs/benchmarks.md, Draping), which the former 900 s turned into timeouts."""
+    return click.option("--timeout", "timeout_s", type=float, default=DRAPE_TIMEOUT_S,
+                        show_default=True,
+                        help=f"Per-{what} time limit in seconds (worker pool only): a guard "
+                             "against a hung drape, not a budget: with a worker per core some "
+                             "drapes take over 15 minutes (up to 32) through the default "
+                             "recipes (docs/benchmarks.md, Draping).")
+
+
 def executor_options(command):
     """``--executor local|ray`` and ``--ray-address``: where a stage's samples run (worker
     subprocesses here, or one Ray task per sample; gcdts.dataset.pools.make_pool)."""

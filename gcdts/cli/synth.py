@@ -7,7 +7,7 @@ import sys
 import click
 
 from gcdts.cli.drape import solver_options
-from gcdts.cli.options import check_executor, executor_options, shard_option
+from gcdts.cli.options import check_executor, drape_timeout_option, executor_options, shard_option
 
 
 @click.command("synth")
@@ -24,11 +24,7 @@ from gcdts.cli.options import check_executor, executor_options, shard_option
 @click.option("--workers", type=int, default=1, show_default=True,
               help="Worker subprocesses (crash-isolated, per-sample --timeout); 0: in this "
                    "process. Each drape uses one core.")
-@click.option("--timeout", "timeout_s", type=float, default=3600, show_default=True,
-              help="Per-sample time limit in seconds (worker pool only): a guard against a hung "
-                   "drape, not a budget: with a worker per core some drapes take over 15 minutes "
-                   "through the default recipes (synth_0_00019 of --seed 0: 27 min on a busy "
-                   "machine; docs/benchmarks.md, Draping).")
+@drape_timeout_option("sample")
 @click.option("--skip-failed", is_flag=True, help="Do not retry samples that failed before.")
 @click.option("--keep-failed", is_flag=True,
               help="Also write drapes that miss a gate to OUT/failed/<id>/ for inspection.")
