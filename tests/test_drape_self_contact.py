@@ -134,7 +134,8 @@ def test_late_body_contact_pushes_cloth_out_of_the_body_inside_the_solve():
                   [0.1, 0.02, 0.1],       # 2 cm above: untouched
                   [0.2, -0.003, 0.0]])    # 3 mm inside
     fake = Fake(len(q))
-    ns._add_body_penalty(wp, fake, mesh, 0.005, 0.5)
+    known = ns._KnownDistance(wp, len(q), True)
+    ns._add_body_penalty(wp, fake, mesh, 0.005, 0.5, known)
 
     class St:
         particle_q = wp.array(q, dtype=wp.vec3)

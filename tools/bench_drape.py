@@ -4,6 +4,7 @@
     python tools/bench_drape.py manifest RUN_DIR      # a `gcdts drape` run: success, reasons, speed
     python tools/bench_drape.py blas [--busy N]       # numpy's LAPACK on the rest matrices, threads
     python tools/bench_drape.py profile -- DRAPE_ARGS # one `gcdts drape` in-process: seconds per kernel
+    python tools/bench_drape.py bound DESIGN...       # the body query's distance bound on / off
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
 ``_sim.ply`` (same vertex order): Chamfer distance (mean of both directions' mean nearest
@@ -13,7 +14,10 @@ GCD's own sims are measured against the same gates. ``manifest`` summarises a ba
 matrices with OpenBLAS's default threads and on one thread (``one_blas_thread``, what a drape
 uses), on an idle machine and with every core kept busy (a batch with a worker per core), side by
 side. ``profile`` runs ``gcdts drape DRAPE_ARGS`` in this process and prints the seconds spent in
-each Warp kernel (CPU launches are synchronous) and cProfile's top functions. Prints
+each Warp kernel (CPU launches are synchronous) and cProfile's top functions. ``bound`` drapes
+each design twice at once, with the body kernels' distance bound and querying every vertex every
+time (``--solver-set distance_bound=false``): seconds side by side and whether the drapes are
+the same file. Prints
 Markdown tables; timings depend on the machine's load (printed with ``uptime``'s load average).
 """
 
@@ -252,6 +256,46 @@ def profile(args):
     pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(args.top)
 
 
+def bound(args):
+    """Each design draped twice at the same time (one core each, the same load): with the body
+    kernels' distance bound (NewtonConfig.distance_bound, the default) and with a query of every
+    vertex every time. Seconds, their ratio, and whether the two drapes are the same file."""
+    import subprocess
+    import tempfile
+    out = Path(args.out or tempfile.mkdtemp(prefix="bench_bound_"))
+    gcdts = [str(Path(sys.executable).with_name("gcdts"))]      # the venv's console script
+    rows = []
+    print(f"<!-- {_load()}; runs in {out} -->")
+    print("| design | vertices | kept recipe | s with the bound | s querying every vertex | "
+          "ratio | same _sim.ply |")
+    print("|---|---|---|---|---|---|---|")
+    for spec in args.designs:
+        name = Path(spec).name
+        runs = {"bound": [], "every": ["--solver-set", "distance_bound=false"]}
+        procs = {k: subprocess.Popen(
+            [*gcdts, "drape", spec, "--out", str(out / k / name), "--workers", "0",
+             "--body-dir", args.body_dir, *extra], cwd=REPO, stdout=subprocess.DEVNULL,
+            stderr=subprocess.DEVNULL) for k, extra in runs.items()}
+        recs = {}
+        for k, proc in procs.items():
+            proc.wait()
+            lines = (out / k / name / "manifest.jsonl").read_text().splitlines()
+            recs[k] = json.loads(lines[-1])
+        a, b = recs["bound"], recs["every"]
+        sim = f"{a['id']}_sim.ply"
+        same = (a.get("files") or {}).get(sim) is not None and \
+            (a.get("files") or {}).get(sim) == (b.get("files") or {}).get(sim)
+        if a.get("status") != "done" or b.get("status") != "done":
+            same = a.get("quality") == b.get("quality") and a.get("status") == b.get("status")
+        ta, tb = a["seconds"]["total"], b["seconds"]["total"]
+        rows.append((ta, tb, same))
+        print(f"| {a['id']} | {a.get('n_vertices')} | {a.get('solver', {}).get('recipe', a.get('status'))} "
+              f"| {ta:.0f} | {tb:.0f} | {ta / tb:.2f} | {'yes' if same else 'NO'} |", flush=True)
+    ta, tb = sum(r[0] for r in rows), sum(r[1] for r in rows)
+    print(f"\nall {len(rows)}: {ta:.0f} s with the bound, {tb:.0f} s without ({ta / tb:.2f}); "
+          f"same drape on {sum(r[2] for r in rows)} of {len(rows)}")
+
+
 def manifest(args):
     from gcdts.dataset.store import Manifest
     recs = list(Manifest(Path(args.run) / "manifest.jsonl").latest().values())
@@ -397,6 +441,10 @@ def main():
     b.add_argument("--busy", type=int, default=os.cpu_count() or 1,
                    help="spinning processes for the busy rows [default: one per core]")
     b.add_argument("--repeat", type=int, default=3)
+    bd = sub.add_parser("bound")
+    bd.add_argument("designs", nargs="+", help="GCD spec folders or files")
+    bd.add_argument("--body-dir", default=str(BODIES))
+    bd.add_argument("--out", default=None, help="where the runs go [default: a new temp folder]")
     p = sub.add_parser("profile")
     p.add_argument("--top", type=int, default=25)
     p.add_argument("drape_args", nargs=argparse.REMAINDER,
@@ -406,6 +454,8 @@ def main():
         args.drape_args = args.drape_args[1:]
     if args.cmd == "blas":
         return blas(args)
+    if args.cmd == "bound":
+        return bound(args)
     from gcdts.drape.newton_solver import one_blas_thread
 
     with one_blas_thread():   # a drape uses one core, as in gcdts drape's workers

@@ -58,3 +58,21 @@ def estimate_waist_level(vertices: np.ndarray, lo: float = 0.55, hi: float = 0.7
         if per < best:
             best, best_y = per, float(y)
     return best_y
+
+
+def is_closed_surface(faces: np.ndarray) -> bool:
+    """True when the triangles ``faces`` [G, 3] form closed, consistently oriented surfaces:
+    every directed edge occurs exactly once and its reverse exactly once (no boundary, no
+    non-manifold edge, no flipped face). Only then does the body have an inside in which the
+    signed distance is continuous (the drape's distance bounds rely on it)."""
+    f = np.asarray(faces, np.int64)
+    if f.ndim != 2 or f.shape[1] != 3 or not len(f):
+        return False
+    e = np.concatenate([f[:, [0, 1]], f[:, [1, 2]], f[:, [2, 0]]])
+    n = int(f.max()) + 1
+    fwd = e[:, 0] * n + e[:, 1]
+    rev = e[:, 1] * n + e[:, 0]
+    uniq, counts = np.unique(fwd, return_counts=True)
+    if np.any(counts != 1):
+        return False
+    return bool(np.all(np.isin(rev, uniq, assume_unique=False)))

@@ -7,9 +7,12 @@ representation) is the simulated surface and the flat 2D panels are its rest sha
 What this adapter adds around it, each measured on real GCD garments (docs/draping.md):
 
 - **body collision** as a projection after every substep (signed distance to the body mesh
-  through ``warp.mesh_query_point_sign_normal``; inward normal velocity removed, tangential
-  velocity damped by ``friction``). Newton 1.8's particle–mesh soft contacts produced no contacts
-  for a static body mesh here (DRAPING.md's probe saw the garment fall through the body);
+  through ``warp.mesh_query_point_sign_normal``, an inside verdict checked by the winding number;
+  inward normal velocity removed, tangential velocity damped by ``friction``). Newton 1.8's
+  particle–mesh soft contacts produced no contacts for a static body mesh here (DRAPING.md's
+  probe saw the garment fall through the body). A vertex whose last query put it farther off
+  than the kernel acts, by more than it has moved since, is not queried again
+  (``_KnownDistance``: the same drape, fewer queries);
 - **body smoothing**, as GCD's simulator does: the sim starts on a Laplacian-smoothed (thinner)
   body, so GCD-style seams merged at the mean of their copies do not start inside the body, and
   the body grows back to its real shape over frames ``grow_start``–``grow_end``;
@@ -43,7 +46,7 @@ from dataclasses import asdict, dataclass
 
 import numpy as np
 
-from gcdts.drape.bodyprep import smooth_body
+from gcdts.drape.bodyprep import is_closed_surface, smooth_body
 
 _WP = None
 SETTLE_PERCENTILE = 95
@@ -166,6 +169,10 @@ class NewtonConfig:
     strain_iterations: int = 40       # Jacobi passes per round
     strain_rounds: int = 4            # rounds of (passes, body collision) per frame
     strain_from: int = -1             # first frame limited; -1: the first after sewing and growth
+    distance_bound: bool = True       # the body kernels skip the query of a vertex certainly out
+                                      # of their reach (_KnownDistance; a closed body only): the
+                                      # same drape bit for bit, fewer queries; false queries
+                                      # every vertex every time (tools/bench_drape.py bound)
 
     def to_dict(self) -> dict:
         return asdict(self)
@@ -199,19 +206,59 @@ def _define_kernels(wp):
             p = wp.mesh_eval_position(mesh, r.face, r.u, r.v)
             d = x - p
             ld = wp.length(d)
-            dist = ld * r.sign
+            sign = r.sign
+            if sign < 0.0:
+                # the angle-weighted normal test sums the normals of every face within a hair of
+                # the closest distance, of two body parts too (a point midway between the legs):
+                # it has called points 7-10 cm outside "inside". The winding number decides.
+                w = wp.mesh_query_point_sign_winding_number(mesh, x, max_dist)
+                if w.result:
+                    sign = w.sign
+            dist = ld * sign
             n = wp.mesh_eval_face_normal(mesh, r.face)
-            if r.sign > 0.0 and ld > 1.0e-7:
+            if sign > 0.0 and ld > 1.0e-7:
                 n = d / ld
         return p, n, dist
+
+    @wp.func
+    def surely_farther(i: int, x: wp.vec3, bound: float, known_x: wp.array(dtype=wp.vec3),
+                       known_d: wp.array(dtype=float), reuse: int):
+        # True when x is certainly outside the body and farther from it than bound: the distance
+        # known at known_x[i] (-1 when unknown) less the distance moved since, with a margin for
+        # float32 rounding: within that ball no body surface is crossed, so the winding number
+        # that put known_x[i] outside puts x outside too, and every body point is farther than
+        # bound. A kernel that acts only nearer than bound may then skip the query.
+        # reuse 0 (a body mesh that is not closed: its inside is not a region) never skips.
+        if reuse == 0:
+            return False
+        return known_d[i] - wp.length(x - known_x[i]) > bound + 1.0e-5
+
+    @wp.func
+    def known_distance(mesh: wp.uint64, x: wp.vec3, dist: float, bound: float, max_dist: float):
+        # what a kernel acting nearer than bound keeps of a query at x that found dist: the
+        # distance, when x is outside by the winding number (the normal test's "outside" can
+        # be wrong too: where the body's own surfaces cross, at the armpits) and farther off
+        # than bound + 1 mm (nearer, the bound would serve for less than a millimetre's
+        # motion); else -1, nothing known
+        keep = float(-1.0)
+        if dist > bound + 1.0e-3 and dist < max_dist:
+            w = wp.mesh_query_point_sign_winding_number(mesh, x, max_dist)
+            if w.result and w.sign > 0.0:
+                keep = dist
+        return keep
 
     @wp.kernel
     def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                 thickness: float, friction: float, max_dist: float,
-                x_prev: wp.array(dtype=wp.vec3), mu: float):
+                x_prev: wp.array(dtype=wp.vec3), mu: float,
+                known_x: wp.array(dtype=wp.vec3), known_d: wp.array(dtype=float), reuse: int):
         i = wp.tid()
         x = q[i]
+        if surely_farther(i, x, thickness, known_x, known_d, reuse):
+            return
         p, n, dist = body_point(mesh, x, max_dist)
+        known_x[i] = x
+        known_d[i] = known_distance(mesh, x, dist, thickness, max_dist)
         if dist < max_dist:
             if dist < thickness:
                 xn = p + n * thickness
@@ -288,12 +335,18 @@ def _define_kernels(wp):
     @wp.kernel
     def body_penalty(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), diag: wp.array(dtype=float),
                      radius: float, stiff: float, forces: wp.array(dtype=wp.vec3),
-                     hessian: wp.array(dtype=wp.mat33)):
+                     hessian: wp.array(dtype=wp.mat33), known_x: wp.array(dtype=wp.vec3),
+                     known_d: wp.array(dtype=float), reuse: int):
         # the body contact as a term of Style3D's solve (late_body_contact): a vertex closer to
         # the body than radius (or inside it) is pushed out along the body's normal by a penalty
         # of stiff x its own system diagonal, the form of Style3D's vertex-triangle contact
         i = wp.tid()
-        p, n, dist = body_point(mesh, q[i], 0.05)
+        x = q[i]
+        if surely_farther(i, x, radius, known_x, known_d, reuse):
+            return
+        p, n, dist = body_point(mesh, x, 0.05)
+        known_x[i] = x
+        known_d[i] = known_distance(mesh, x, dist, radius, 0.05)
         if dist < 0.05:
             if dist < radius:
                 k = stiff * diag[i]
@@ -376,7 +429,27 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
     return model, solver
 
 
-def _add_body_penalty(wp, collision, mesh, radius: float, stiff: float):
+class _KnownDistance:
+    """Per cloth vertex, a point and the body's signed distance there, from the last body query
+    (``known_d`` -1: none). The body kernels skip the query of a vertex that is certainly farther
+    from the body than they act (``surely_farther``), which changes nothing they compute: on a
+    draped garment most vertices hang centimetres off the body and move a fraction of a
+    millimetre per query. Only for a closed body mesh (``reuse``); ``reset`` whenever the body
+    moves (its growth)."""
+
+    def __init__(self, wp, n: int, closed: bool):
+        self.x = wp.zeros(n, dtype=wp.vec3)
+        self.d = wp.full(n, -1.0, dtype=float)
+        self.reuse = 1 if closed else 0
+
+    def reset(self):
+        self.d.fill_(-1.0)
+
+    def args(self) -> list:
+        return [self.x, self.d, self.reuse]
+
+
+def _add_body_penalty(wp, collision, mesh, radius: float, stiff: float, known: _KnownDistance):
     """Make Style3D's cloth ``collision`` add the body contact (``_body_penalty_kernel`` on the
     warp ``mesh``) to the forces and contact Hessian it accumulates in every iteration."""
     accumulate = type(collision).accumulate_contact_force
@@ -385,7 +458,7 @@ def _add_body_penalty(wp, collision, mesh, radius: float, stiff: float):
         accumulate(collision, dt, it, state_in, state_out, contacts, forces, q_prev, stiffness)
         wp.launch(_body_penalty_kernel, len(state_in.particle_q),
                   [mesh.id, state_in.particle_q, stiffness, radius, stiff, forces,
-                   collision.contact_hessian_diagonal()])
+                   collision.contact_hessian_diagonal(), *known.args()])
 
     collision.accumulate_contact_force = with_body
 
@@ -443,14 +516,18 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
                          "run with velocities that ended after sewing and growth, within max_frames")
 
     body_faces_i = wp.array(np.asarray(body_faces, np.int32).ravel(), dtype=int)
-    mesh = wp.Mesh(points=wp.array(body_start, dtype=wp.vec3), indices=body_faces_i)
+    mesh = wp.Mesh(points=wp.array(body_start, dtype=wp.vec3), indices=body_faces_i,
+                   support_winding_number=True)
+    known = _KnownDistance(wp, n, cfg.distance_bound and is_closed_surface(body_faces))
     if late_collision is not None and cfg.late_body_contact > 0:
-        _add_body_penalty(wp, late_collision, mesh, cfg.late_body_radius, cfg.late_body_contact)
+        _add_body_penalty(wp, late_collision, mesh, cfg.late_body_radius, cfg.late_body_contact,
+                          known)
 
     # Start outside the (smoothed) body.
     q = wp.array(positions, dtype=wp.vec3)
     v = wp.zeros(n, dtype=wp.vec3)
-    wp.launch(_collide_kernel, n, [mesh.id, q, v, cfg.thickness, 0.0, 0.05, q, 0.0])
+    wp.launch(_collide_kernel, n, [mesh.id, q, v, cfg.thickness, 0.0, 0.05, q, 0.0,
+                                   *known.args()])
     state0.particle_q.assign(q)
     morph = None
     if cfg.sew_frames > 0:
@@ -487,7 +564,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         """Body collision (and the floor) on the cloth's positions and velocities; ``mu`` > 0
         adds Coulomb friction against the motion since ``x_prev``."""
         wp.launch(_collide_kernel, n, [mesh.id, state.particle_q, state.particle_qd,
-                                       cfg.thickness, friction, 0.1, x_prev, mu])
+                                       cfg.thickness, friction, 0.1, x_prev, mu, *known.args()])
         if cfg.floor:
             wp.launch(_floor_kernel, n, [state.particle_q, state.particle_qd, floor_y, 0.5])
     if cfg.settle_rule not in SETTLE_RULES:
@@ -511,6 +588,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         first_frame = late_start + 1
         mesh.points.assign(wp.array(body_vertices, dtype=wp.vec3))
         mesh.refit()
+        known.reset()
     for frame in range(first_frame, last_frame + 1):
         if late_collision is not None and late_start is None and frame > cfg.max_frames:
             late_start = frame - 1                             # the cap reached while moving
@@ -543,6 +621,7 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         if g < 1.0 or frame == cfg.grow_end + 1:
             mesh.points.assign(wp.array(body_start * (1.0 - g) + body_vertices * g, dtype=wp.vec3))
             mesh.refit()
+            known.reset()
         mu = cfg.body_friction if frame > cfg.grow_end else 0.0
         for _ in range(cfg.substeps):
             if mu > 0:
