@@ -52,11 +52,11 @@ def test_collide_skips_only_vertices_certainly_out_of_reach():
     assert out[2, 1] == pytest.approx(0.004, abs=1e-6)
     # within reach (+ 1 mm) or inside, nothing is kept: the next call queries them again
     assert d[1] == -1.0 and d[2] == -1.0
-    # an open body mesh never skips: vertex 0 is queried (its true distance recorded)
+    # an open body mesh never skips: vertex 0 is queried (its record replaced; none kept)
     known.d.assign(np.array([0.5, -1.0, -1.0]))
     known.reuse = 0
     wp.launch(ns._collide_kernel, 3, [mesh.id, q, v, 0.004, 0.0, 0.1, q, 0.0, *known.args()])
-    assert known.d.numpy()[0] == pytest.approx(0.05, abs=1e-6)
+    assert known.d.numpy()[0] == -1.0
 
 
 def _sheet(n=13, spacing=0.02, height=0.45):

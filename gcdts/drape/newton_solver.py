@@ -234,14 +234,15 @@ def _define_kernels(wp):
         return known_d[i] - wp.length(x - known_x[i]) > bound + 1.0e-5
 
     @wp.func
-    def known_distance(mesh: wp.uint64, x: wp.vec3, dist: float, bound: float, max_dist: float):
+    def known_distance(mesh: wp.uint64, x: wp.vec3, dist: float, bound: float, max_dist: float,
+                       reuse: int):
         # what a kernel acting nearer than bound keeps of a query at x that found dist: the
         # distance, when x is outside by the winding number (the normal test's "outside" can
         # be wrong too: where the body's own surfaces cross, at the armpits) and farther off
         # than bound + 1 mm (nearer, the bound would serve for less than a millimetre's
         # motion); else -1, nothing known
         keep = float(-1.0)
-        if dist > bound + 1.0e-3 and dist < max_dist:
+        if reuse != 0 and dist > bound + 1.0e-3 and dist < max_dist:
             w = wp.mesh_query_point_sign_winding_number(mesh, x, max_dist)
             if w.result and w.sign > 0.0:
                 keep = dist
@@ -258,7 +259,7 @@ def _define_kernels(wp):
             return
         p, n, dist = body_point(mesh, x, max_dist)
         known_x[i] = x
-        known_d[i] = known_distance(mesh, x, dist, thickness, max_dist)
+        known_d[i] = known_distance(mesh, x, dist, thickness, max_dist, reuse)
         if dist < max_dist:
             if dist < thickness:
                 xn = p + n * thickness
@@ -346,7 +347,7 @@ def _define_kernels(wp):
             return
         p, n, dist = body_point(mesh, x, 0.05)
         known_x[i] = x
-        known_d[i] = known_distance(mesh, x, dist, radius, 0.05)
+        known_d[i] = known_distance(mesh, x, dist, radius, 0.05, reuse)
         if dist < 0.05:
             if dist < radius:
                 k = stiff * diag[i]
