@@ -163,7 +163,8 @@ def drape_task(payload: dict) -> dict:
 def _drape(payload: dict) -> dict:
     from gcdts.dataset.store import atomic_write_json, open_dataset, sha256_file
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
+    from gcdts.drape.pipeline import (DrapeError, drape_with_recipes, failure_message,
+                                       recipe_options)
     from gcdts.drape.writer import write_gcd_sample
 
     job = DrapeJob(**{k: payload[k] for k in DrapeJob.__dataclass_fields__})
@@ -199,7 +200,7 @@ def _drape(payload: dict) -> dict:
                              spec_json=Path(job.spec).read_text(), measurements=meas,
                              body_id=body_id, body_obj=body_obj, body_meta=meta)
             atomic_write_json(bad / "drape_failure.json", {**record, "failures": result.failures})
-        raise DrapeError("quality gates missed: " + "; ".join(result.failures), file=job.spec,
+        raise DrapeError(failure_message(result), file=job.spec,
                          sample=job.id).with_record(record, seconds)
     ds = open_dataset(payload["out"], create=True)
     with ds.staging(job.id, replace=bool(payload.get("replace", False))) as tmp:

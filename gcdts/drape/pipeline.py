@@ -317,6 +317,21 @@ RECIPE_TARGETS = {
 }
 
 
+def failure_message(result: DrapeResult) -> str:
+    """The error of a drape that missed a gate: the kept drape's misses (the first drape made,
+    when every recipe missed), then, when later recipes ran, what each attempt missed, so a
+    garment whose fallbacks got past the first drape's miss does not read as if they had not
+    (``rand_8E20IU2H9F``: coarse-vbd's 7,228 self crossings, then contact-vbd down to 184 but
+    not at rest)."""
+    msg = "quality gates missed: " + "; ".join(result.failures)
+    attempts = (result.solver or {}).get("attempts") or []
+    if len(attempts) > 1:
+        msg += " (attempts: " + ", ".join(
+            f"{a['recipe']} missed {'/'.join(a.get('failure_kinds') or ['nothing'])}"
+            for a in attempts) + ")"
+    return msg
+
+
 def check_recipes(names) -> list[str]:
     """Validate recipe names (a list, or a comma-separated string) → list; ValueError naming the
     unknown ones."""

@@ -38,7 +38,8 @@ def _synth(payload: dict) -> dict:
     from gcdts.dataset.store import atomic_write_json, derive_seed, open_dataset, sha256_file
     from gcdts.drape.boxmesh import build_box_mesh
     from gcdts.drape.metrics import BodySDF
-    from gcdts.drape.pipeline import DrapeError, drape_with_recipes, recipe_options
+    from gcdts.drape.pipeline import (DrapeError, drape_with_recipes, failure_message,
+                                       recipe_options)
     from gcdts.drape.writer import write_gcd_sample
     from gcdts.synth import FAMILIES, sample_garment, write_design_params
     from gcdts.synth.families import FAMILY_WEIGHTS
@@ -98,7 +99,7 @@ def _synth(payload: dict) -> dict:
             bad.mkdir(parents=True)
             write(bad)
             atomic_write_json(bad / "drape_failure.json", {**record, "failures": result.failures})
-        raise DrapeError("quality gates missed: " + "; ".join(result.failures),
+        raise DrapeError(failure_message(result),
                          sample=sid).with_record(record, seconds)
     ds = open_dataset(payload["out"], create=True)
     with ds.staging(sid, replace=bool(payload.get("replace", False))) as tmp:
