@@ -195,9 +195,10 @@ def _define_kernels(wp):
     global _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel, _body_penalty_kernel
 
     @wp.func
-    def body_point(mesh: wp.uint64, x: wp.vec3, max_dist: float):
+    def body_point(mesh: wp.uint64, x: wp.vec3, max_dist: float, trust_depth: float):
         # the body point closest to x, the outward direction there and x's signed distance
-        # (negative inside); the distance is max_dist when no body point is that close
+        # (negative inside); the distance is max_dist when no body point is that close. An
+        # inside verdict deeper than trust_depth is checked by the winding number.
         p = x
         n = wp.vec3(0.0, 1.0, 0.0)
         dist = max_dist
@@ -207,10 +208,12 @@ def _define_kernels(wp):
             d = x - p
             ld = wp.length(d)
             sign = r.sign
-            if sign < 0.0:
+            if sign < 0.0 and ld > trust_depth:
                 # the angle-weighted normal test sums the normals of every face within a hair of
                 # the closest distance, of two body parts too (a point midway between the legs):
-                # it has called points 7-10 cm outside "inside". The winding number decides.
+                # it has called points 7-10 cm outside "inside". The winding number decides; not
+                # for the shallow inside verdicts of cloth resting on the body, the common case
+                # (every one checked, the drape took as long again).
                 w = wp.mesh_query_point_sign_winding_number(mesh, x, max_dist)
                 if w.result:
                     sign = w.sign
@@ -227,7 +230,9 @@ def _define_kernels(wp):
         # known at known_x[i] (-1 when unknown) less the distance moved since, with a margin for
         # float32 rounding: within that ball no body surface is crossed, so the winding number
         # that put known_x[i] outside puts x outside too, and every body point is farther than
-        # bound. A kernel that acts only nearer than bound may then skip the query.
+        # bound. A kernel that acts only nearer than bound may then skip the query: its query
+        # would have found x outside (the normal test's inside verdicts deeper than bound are
+        # checked by the winding number), farther than bound, and done nothing.
         # reuse 0 (a body mesh that is not closed: its inside is not a region) never skips.
         if reuse == 0:
             return False
@@ -257,7 +262,7 @@ def _define_kernels(wp):
         x = q[i]
         if surely_farther(i, x, thickness, known_x, known_d, reuse):
             return
-        p, n, dist = body_point(mesh, x, max_dist)
+        p, n, dist = body_point(mesh, x, max_dist, thickness)
         known_x[i] = x
         known_d[i] = known_distance(mesh, x, dist, thickness, max_dist, reuse)
         if dist < max_dist:
@@ -345,7 +350,7 @@ def _define_kernels(wp):
         x = q[i]
         if surely_farther(i, x, radius, known_x, known_d, reuse):
             return
-        p, n, dist = body_point(mesh, x, 0.05)
+        p, n, dist = body_point(mesh, x, 0.05, radius)
         known_x[i] = x
         known_d[i] = known_distance(mesh, x, dist, radius, 0.05, reuse)
         if dist < 0.05:
