@@ -7,7 +7,7 @@ representation) is the simulated surface and the flat 2D panels are its rest sha
 What this adapter adds around it, each measured on real GCD garments (docs/draping.md):
 
 - **body collision** as a projection after every substep (signed distance to the body mesh
-  through ``warp.mesh_query_point_sign_normal``, an inside verdict checked by the winding number;
+  through ``warp.mesh_query_point_sign_normal``, a deep inside verdict checked by the winding number;
   inward normal velocity removed, tangential velocity damped by ``friction``). Newton 1.8's
   particle–mesh soft contacts produced no contacts for a static body mesh here (DRAPING.md's
   probe saw the garment fall through the body). A vertex whose last query put it farther off
