@@ -256,6 +256,12 @@ def profile(args):
     pstats.Stats(prof, stream=sys.stdout).sort_stats("tottime").print_stats(args.top)
 
 
+def _detail(rec: dict, key: str):
+    """A manifest record's ``key``: at the top of a finished one, under ``error.details`` of a
+    failed one."""
+    return rec.get(key) or (rec.get("error") or {}).get("details", {}).get(key)
+
+
 def bound(args):
     """Each design draped twice at the same time (one core each, the same load): with the body
     kernels' distance bound (NewtonConfig.distance_bound, the default) and with a query of every
@@ -283,11 +289,11 @@ def bound(args):
             recs[k] = json.loads(lines[-1])
         a, b = recs["bound"], recs["every"]
         sim = f"{a['id']}_sim.ply"
-        same = (a.get("files") or {}).get(sim) is not None and \
-            (a.get("files") or {}).get(sim) == (b.get("files") or {}).get(sim)
-        if a.get("status") != "done" or b.get("status") != "done":
-            same = a.get("quality") == b.get("quality") and a.get("status") == b.get("status")
-        ta, tb = a["seconds"]["total"], b["seconds"]["total"]
+        fa, fb = ((r.get("files") or {}).get(sim) for r in (a, b))
+        # a failed drape writes no file: then the same status and quality record
+        same = fa == fb if fa or fb else \
+            (a.get("status"), _detail(a, "quality")) == (b.get("status"), _detail(b, "quality"))
+        ta, tb = (float((_detail(r, "seconds") or {}).get("total", 0.0)) for r in (a, b))
         rows.append((ta, tb, same))
         print(f"| {a['id']} | {a.get('n_vertices')} | {a.get('solver', {}).get('recipe', a.get('status'))} "
               f"| {ta:.0f} | {tb:.0f} | {ta / tb:.2f} | {'yes' if same else 'NO'} |", flush=True)

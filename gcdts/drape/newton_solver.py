@@ -253,6 +253,22 @@ def _define_kernels(wp):
                 keep = dist
         return keep
 
+    @wp.func
+    def body_point_within(mesh: wp.uint64, i: int, x: wp.vec3, reach: float, max_dist: float,
+                          known_x: wp.array(dtype=wp.vec3), known_d: wp.array(dtype=float),
+                          reuse: int):
+        # body_point for a kernel that acts only nearer than reach: the query skipped for a
+        # vertex surely out of reach (then the distance is max_dist, as for nothing found), and
+        # what it found kept for the next call
+        p = x
+        n = wp.vec3(0.0, 1.0, 0.0)
+        dist = max_dist
+        if not surely_farther(i, x, reach, known_x, known_d, reuse):
+            p, n, dist = body_point(mesh, x, max_dist, reach)
+            known_x[i] = x
+            known_d[i] = known_distance(mesh, x, dist, reach, max_dist, reuse)
+        return p, n, dist
+
     @wp.kernel
     def collide(mesh: wp.uint64, q: wp.array(dtype=wp.vec3), v: wp.array(dtype=wp.vec3),
                 thickness: float, friction: float, max_dist: float,
@@ -260,11 +276,7 @@ def _define_kernels(wp):
                 known_x: wp.array(dtype=wp.vec3), known_d: wp.array(dtype=float), reuse: int):
         i = wp.tid()
         x = q[i]
-        if surely_farther(i, x, thickness, known_x, known_d, reuse):
-            return
-        p, n, dist = body_point(mesh, x, max_dist, thickness)
-        known_x[i] = x
-        known_d[i] = known_distance(mesh, x, dist, thickness, max_dist, reuse)
+        p, n, dist = body_point_within(mesh, i, x, thickness, max_dist, known_x, known_d, reuse)
         if dist < max_dist:
             if dist < thickness:
                 xn = p + n * thickness
@@ -347,17 +359,11 @@ def _define_kernels(wp):
         # the body than radius (or inside it) is pushed out along the body's normal by a penalty
         # of stiff x its own system diagonal, the form of Style3D's vertex-triangle contact
         i = wp.tid()
-        x = q[i]
-        if surely_farther(i, x, radius, known_x, known_d, reuse):
-            return
-        p, n, dist = body_point(mesh, x, 0.05, radius)
-        known_x[i] = x
-        known_d[i] = known_distance(mesh, x, dist, radius, 0.05, reuse)
-        if dist < 0.05:
-            if dist < radius:
-                k = stiff * diag[i]
-                wp.atomic_add(forces, i, n * (k * (radius - dist)))
-                wp.atomic_add(hessian, i, wp.outer(n, n) * k)
+        p, n, dist = body_point_within(mesh, i, q[i], radius, 0.05, known_x, known_d, reuse)
+        if dist < wp.min(radius, 0.05):
+            k = stiff * diag[i]
+            wp.atomic_add(forces, i, n * (k * (radius - dist)))
+            wp.atomic_add(hessian, i, wp.outer(n, n) * k)
 
     _collide_kernel, _attach_kernel, _damp_kernel, _floor_kernel = collide, attach, damp, floor
     _body_penalty_kernel = body_penalty
