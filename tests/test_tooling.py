@@ -144,3 +144,40 @@ def test_readme_pictures_exist_and_are_small():
         path = REPO / rel
         assert path.is_file(), rel
         assert path.stat().st_size < 300 * 1024, (rel, path.stat().st_size)
+
+
+def test_bench_drape_manifest_reports_the_late_self_collision_frames(tmp_path):
+    """``bench_drape.py manifest`` on a run: the contact recipes' late frames are their frames
+    past the first attempt's (whose settle they resume), split by passed and failed."""
+    import json
+
+    def att(recipe, frames, ok, self_x, seconds):
+        return {"recipe": recipe, "frames": frames, "ok": ok, "self_crossings": self_x,
+                "body_crossings": 0, "failure_kinds": [] if ok else ["settle"],
+                "seconds": seconds}
+
+    q = {"body_crossings": 0, "self_crossings": 9, "median_body_cm": 1.0,
+         "stretch_ok_fraction": 0.97, "failure_kinds": []}
+    recs = [
+        {"id": "a", "status": "done", "time": 1.0, "seconds": {"total": 50.0}, "n_vertices": 10,
+         "quality": q, "solver": {"recipe": "coarse-vbd",
+                                  "attempts": [att("coarse-vbd", 120, True, 9, 50.0)]}},
+        {"id": "b", "status": "done", "time": 2.0, "seconds": {"total": 90.0}, "n_vertices": 20,
+         "quality": q, "solver": {"recipe": "contact-vbd",
+                                  "attempts": [att("coarse-vbd", 130, False, 900, 40.0),
+                                               att("contact-vbd", 207, True, 9, 50.0)]}},
+        {"id": "c", "status": "failed", "time": 3.0, "seconds": {"total": 300.0},
+         "n_vertices": 30, "error": {"message": "quality gates missed: did not settle"},
+         "quality": {**q, "failure_kinds": ["settle"]},
+         "solver": {"attempts": [att("coarse-vbd", 100, False, 700, 30.0),
+                                 att("contact-vbd", 300, False, 20, 270.0)]}},
+    ]
+    (tmp_path / "manifest.jsonl").write_text("".join(json.dumps(r) + "\n" for r in recs))
+    res = subprocess.run([sys.executable, str(REPO / "tools" / "bench_drape.py"), "manifest",
+                          str(tmp_path)], capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert res.returncode == 0, res.stderr
+    out = res.stdout
+    assert "3 garments, 2 passed" in out
+    assert "| b | 900 | 9 | 0 | True | [] | 50.0 | 40.0 | 77 |" in out
+    assert "contact-vbd passed (1): late frames p10 / median / p90 / max 77 / 77 / 77 / 77; 50 s" in out
+    assert "contact-vbd failed (1): late frames p10 / median / p90 / max 200 / 200 / 200 / 200; 270 s" in out

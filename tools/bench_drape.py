@@ -411,14 +411,19 @@ def _acceptance_tables(recs, done, failed):
             ct = [a for a in atts if a.get("recipe") == recipe and "self_crossings" in a]
             first = [a for a in atts if "self_crossings" in a]
             if ct and first:
+                # it resumes the first attempt's settle: its frames past that one's are the
+                # late self-collision's
+                late = (ct[0]["frames"] - first[0]["frames"]
+                        if "frames" in ct[0] and "frames" in first[0] else None)
                 rows.append((r["id"], first[0]["self_crossings"], ct[0]["self_crossings"],
                              ct[0].get("body_crossings"), ct[0].get("ok"),
                              ct[0].get("failure_kinds"), ct[0].get("seconds"),
-                             first[0].get("seconds")))
+                             first[0].get("seconds"), late))
         if not rows:
             continue
         print(f"\n| garment ({recipe} tried) | self before | self after | body after | passed | "
-              f"missed | seconds {recipe} | seconds first attempt |\n|---|---|---|---|---|---|---|---|")
+              f"missed | seconds {recipe} | seconds first attempt | late frames |\n"
+              "|---|---|---|---|---|---|---|---|---|")
         for row in rows:
             print("| " + " | ".join(str(x) for x in row) + " |")
         before, after = np.array([r[1] for r in rows]), np.array([r[2] for r in rows])
@@ -426,6 +431,13 @@ def _acceptance_tables(recs, done, failed):
               f"{np.median(after):.0f}, passed {sum(bool(r[4]) for r in rows)}; time "
               f"{np.median([r[6] or 0 for r in rows]) / max(1e-9, np.median([r[7] or 0 for r in rows])):.1f}× "
               "the first attempt's (medians)")
+        for label, ok in (("passed", True), ("failed", False)):
+            lf = np.array([r[8] for r in rows if bool(r[4]) == ok and r[8] is not None], float)
+            sec = sum(r[6] or 0 for r in rows if bool(r[4]) == ok)
+            if len(lf):
+                print(f"{recipe} {label} ({len(lf)}): late frames p10 / median / p90 / max "
+                      f"{np.percentile(lf, 10):.0f} / {np.median(lf):.0f} / "
+                      f"{np.percentile(lf, 90):.0f} / {lf.max():.0f}; {sec:.0f} s in all")
 
 
 def main():
