@@ -411,10 +411,11 @@ def _acceptance_tables(recs, done, failed):
             ct = [a for a in atts if a.get("recipe") == recipe and "self_crossings" in a]
             first = [a for a in atts if "self_crossings" in a]
             if ct and first:
-                # it resumes the first attempt's settle: its frames past that one's are the
-                # late self-collision's
+                # its settle before the late self-collision is coarse-vbd's frame for frame
+                # (pipeline), so its frames past a coarse-vbd attempt's are the late phase's
                 late = (ct[0]["frames"] - first[0]["frames"]
-                        if "frames" in ct[0] and "frames" in first[0] else None)
+                        if first[0].get("recipe") == "coarse-vbd"
+                        and "frames" in ct[0] and "frames" in first[0] else None)
                 rows.append((r["id"], first[0]["self_crossings"], ct[0]["self_crossings"],
                              ct[0].get("body_crossings"), ct[0].get("ok"),
                              ct[0].get("failure_kinds"), ct[0].get("seconds"),
