@@ -311,7 +311,7 @@ def manifest(args):
           f"({100 * len(done) / max(1, len(recs)):.0f}%), {len(failed)} failed\n")
     reasons = collections.Counter()
     for r in failed:
-        q = r.get("quality") or r.get("error", {}).get("details", {}).get("quality") or {}
+        q = _quality(r)
         msg = r.get("error", {}).get("message", "")
         msg = msg.replace("quality gates missed: ", "")
         # one reason per missed gate (a message may itself hold "; ")
@@ -324,9 +324,7 @@ def manifest(args):
         print("kept drapes by recipe: " + ", ".join(f"{k} {v}" for k, v in sorted(kept.items())) + "\n")
     tried, passed = collections.Counter(), collections.Counter()
     for r in recs:
-        atts = r.get("solver", {}).get("attempts") or \
-            r.get("error", {}).get("details", {}).get("solver", {}).get("attempts") or []
-        for a in atts:
+        for a in _attempts(r):
             tried[a["recipe"]] += 1
             passed[a["recipe"]] += bool(a.get("ok"))
     if tried:
@@ -374,13 +372,18 @@ def _attempts(rec) -> list[dict]:
             or rec.get("error", {}).get("details", {}).get("solver", {}).get("attempts") or [])
 
 
+def _quality(rec) -> dict:
+    """A record's quality figures: a finished one's, or a failed one's kept attempt's."""
+    return _detail(rec, "quality") or {}
+
+
 def _acceptance_tables(recs, done, failed):
     """Failures by kind, the recorded figures (intersections, distance to the body, stretch) of
     passed and failed garments, and what the self-contact fallback did."""
     from gcdts.drape.metrics import MAX_BODY_CROSSINGS, MAX_SELF_CROSSINGS
     kinds = collections.Counter()
     for r in failed:
-        q = r.get("quality") or r.get("error", {}).get("details", {}).get("quality") or {}
+        q = _quality(r)
         ks = set(q.get("failure_kinds") or ["other"])
         for k in ks:
             kinds[k] += 1
@@ -388,13 +391,11 @@ def _acceptance_tables(recs, done, failed):
     for k, v in kinds.most_common():
         print(f"| {k} | {v} |")
 
-    def q_of(r):
-        return r.get("quality") or r.get("error", {}).get("details", {}).get("quality") or {}
     print(f"\n| garments | n | body crossings p50 / p90 / max | > {MAX_BODY_CROSSINGS} | "
           f"self crossings p50 / p90 / max | > {MAX_SELF_CROSSINGS} | median to body cm p50 / p90 / max "
           "| stretch ok p50 |\n|---|---|---|---|---|---|---|---|")
     for name, rs in (("passed", done), ("failed (kept attempt)", failed), ("all", recs)):
-        qs = [q_of(r) for r in rs]
+        qs = [_quality(r) for r in rs]
         b = [q.get("body_crossings") for q in qs]
         sc = [q.get("self_crossings") for q in qs]
         med = np.asarray([q["median_body_cm"] for q in qs if "median_body_cm" in q], float)
