@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import trimesh
 
 from gcdts.drape import metrics
 from gcdts.drape.metrics import BodySDF, chamfer, measure
@@ -50,17 +51,13 @@ def test_signed_distance_to_a_sphere():
 
 
 
-def _box(center, size=10.0):
-    """A closed cube (cm), outward faces, corners only (every closest point is a face, edge or
-    corner of one of 12 triangles)."""
-    c = np.array([[x, y, z] for x in (0, 1) for y in (0, 1) for z in (0, 1)], float)
-    v = (c - 0.5) * size + np.asarray(center, float)
-    f = np.array([[0, 1, 3], [0, 3, 2], [4, 6, 7], [4, 7, 5], [0, 4, 5], [0, 5, 1],
-                  [2, 3, 7], [2, 7, 6], [0, 2, 6], [0, 6, 4], [1, 5, 7], [1, 7, 3]])
-    n = np.cross(v[f[:, 1]] - v[f[:, 0]], v[f[:, 2]] - v[f[:, 0]])
-    flip = np.einsum("ij,ij->i", n, v[f].mean(axis=1) - center) < 0
-    f[flip] = f[flip][:, ::-1]
-    return v, f
+def _box(center, size=10.0, transform=None):
+    """A closed 12-triangle cube (cm), outward faces (trimesh), moved by ``transform`` if given."""
+    m = trimesh.creation.box(extents=(size, size, size))
+    m.apply_translation(center)
+    if transform is not None:
+        m.apply_transform(transform)
+    return np.asarray(m.vertices), np.asarray(m.faces)
 
 
 def test_sign_is_right_between_two_body_parts_and_where_they_cross():
@@ -79,11 +76,9 @@ def test_sign_is_right_between_two_body_parts_and_where_they_cross():
     # normal test's way) the point reads inside
     u = np.ones(3) / np.sqrt(3.0)
     b, fb = _box(5.0 * u + 5.0)                      # its corner (0,0,0)-side at 5 u
-    a, fa = _box(np.zeros(3))
-    x = np.array([1.0, 0.0, 0.0])                    # a's +x face turned to face u ...
-    k = np.cross(x, u)
-    kx = np.array([[0, -k[2], k[1]], [k[2], 0, -k[0]], [-k[1], k[0], 0]])
-    a = a @ (np.eye(3) + kx + kx @ kx / (1.0 + x @ u)).T - 10.0 * u   # ... and 5 behind 0
+    turn = trimesh.geometry.align_vectors([1.0, 0.0, 0.0], u)   # a's +x face turned to face u
+    turn[:3, 3] = -10.0 * u                                     # ... and 5 behind 0
+    a, fa = _box(np.zeros(3), transform=turn)
     sdf = BodySDF(np.concatenate([b, a]), np.concatenate([fb, fa + len(b)]))
     assert np.allclose(sdf(np.zeros((1, 3))), 5.0)
     # two boxes through each other (an arm pressed into the torso): inside either is inside
@@ -93,6 +88,7 @@ def test_sign_is_right_between_two_body_parts_and_where_they_cross():
     got = sdf(np.array([[0.0, 0, 0], [1.5, 0, 0], [-7.0, 0, 0], [7.0, 1.0, 0], [0.0, 6.0, 0]]))
     assert np.all(got[:4] < 0) and got[4] > 0
     assert np.allclose(got, [-2.0, -0.5, -1.0, -1.0, 1.0])
+
 
 def _flat_patch():
     """A 10 × 10 grid (1 cm) as a one-panel 'garment': PLY arrays without stitches."""
