@@ -74,6 +74,44 @@ def test_late_self_collision_softens_after_its_first_frames(monkeypatch):
     assert self_crossings(late.positions, faces) == 0
 
 
+def test_late_broad_phase_every_few_substeps_and_fewer_late_substeps(monkeypatch):
+    """late_broadphase_every / late_substeps: the late self-collision's broad phase (Style3D's
+    candidate queries) runs on every k-th substep only, the substeps between reuse its candidate
+    lists; late_substeps sets the late frames' substeps. The sheets still come apart."""
+    from newton._src.solvers.style3d.collision.collision import Collision
+
+    queries, solves = [], []
+    begin, accumulate = Collision.frame_begin, Collision.accumulate_contact_force
+
+    def spy_begin(self, q, qd, dt):
+        queries.append(dt)
+        return begin(self, q, qd, dt)
+
+    def spy_accumulate(self, dt, *args, **kw):
+        solves.append(dt)
+        return accumulate(self, dt, *args, **kw)
+
+    monkeypatch.setattr(Collision, "frame_begin", spy_begin)
+    monkeypatch.setattr(Collision, "accumulate_contact_force", spy_accumulate)
+    pos, uv, faces, body, body_faces = _crossed_sheets()
+    common = dict(max_frames=3, min_frames=3, sew_frames=0, grow_end=0, smooth_iterations=0,
+                  strain_limit=0.0, self_contact=True, self_contact_last=10)
+    every = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int),
+                     NewtonConfig(**common))
+    cfg = NewtonConfig(**common)
+    assert len(queries) == 10 * cfg.substeps                # Newton's schedule: every substep
+    assert self_crossings(every.positions, faces) == 0
+    queries.clear(), solves.clear()
+    cfg = NewtonConfig(**common, late_broadphase_every=3, late_substeps=4)
+    late = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int), cfg)
+    assert late.frames == 13
+    # substeps 0 and 3 of each late frame query; every substep solves, at the late dt
+    assert len(queries) == 10 * 2 and len(solves) == 10 * 4 * cfg.iterations
+    assert np.allclose(solves, 1.0 / cfg.fps / 4)
+    assert self_crossings(late.positions, faces) == 0
+    assert not np.array_equal(late.positions, every.positions)
+
+
 def test_late_self_collision_resumed_from_the_settle_is_the_whole_run():
     """simulate(resume=...): the settle before the late self-collision is the run without
     self-collision frame for frame, so contact-vbd goes on from coarse-vbd's end instead of

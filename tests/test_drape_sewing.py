@@ -243,6 +243,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
                                        c.late_soften_after, c.late_body_contact,
                                        c.late_body_radius) == ("vbd", 3.0, 0.0, 200, 0.0015, 60,
                                                                0.5, 0.005)
+            assert (c.settle_substeps, c.late_substeps, c.late_broadphase_every) == (2, 2, 2)
 
     # a chosen order, as `--recipes snap,coarse-vbd` gives it (coarse-vbd targets every gate)
     drape, calls = _fake_drape(pipeline, (STRETCH, None))
@@ -333,6 +334,8 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     assert coarse.strain_limit == 0.0 and coarse.solver == "vbd"
     assert settle.solver == "style3d" and settle.damping == cfg.damping == 0.05
     assert settle.max_frames == 200 and settle.strain_limit == 0.05
+    # the settle at 2 substeps a frame (settle_substeps), the coarse VBD stage at the default 5
+    assert settle.substeps == 2 and coarse.substeps == 5 and coarse.settle_substeps == 0
     # Coulomb friction against the body in the settle only (the coarse stage keeps its tuned
     # contact), and no inward waist pull there (it disturbed nearly static garments)
     assert settle.body_friction == 0.5 and coarse.body_friction == 0.0

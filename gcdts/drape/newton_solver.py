@@ -153,12 +153,23 @@ class NewtonConfig:
                                       # of the cloth contact pushing layers into the body for our
                                       # projection to push back (docs/draping.md); 0: off
     late_body_radius: float = 0.005   # m
+    late_broadphase_every: int = 1    # the late self-collision's broad phase (Style3D's BVH
+                                      # queries for cloth contact and untangling candidates) runs
+                                      # on every this-many-th substep; the substeps between reuse
+                                      # its candidate lists (their contact and untangling forces
+                                      # are evaluated at the current positions all the same).
+                                      # 1: every substep, Newton's own schedule
+    late_substeps: int = 0            # > 0: substeps per frame in the late self-collision
+                                      # (instead of substeps)
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
     coarse_frames: int = 0            # > 0: the coarse stage runs at most this many frames (at
                                       # least 80% of them) instead of max_frames / min_frames
     coarse_damping: float = -1.0      # >= 0: the coarse stage's damping instead of damping
+    settle_substeps: int = 0          # > 0: substeps per frame of that full-mesh settle (and its
+                                      # late self-collision unless late_substeps) instead of
+                                      # substeps
     settle_frames: int = 200          # at most this many frames of that full-mesh settle
                                       # (Style3D; at least 20, until settled; with the body's
                                       # Coulomb friction most GCD designs measured came to GCD's
@@ -475,6 +486,22 @@ def _add_body_penalty(wp, collision, mesh, radius: float, stiff: float, known: _
     collision.accumulate_contact_force = with_body
 
 
+class _Broadphase:
+    """Make Style3D's cloth ``collision`` run its broad phase (``frame_begin``: BVH refit and
+    candidate queries, ~60% of a late substep's collision cost on the CPU) only when ``due`` is
+    set; otherwise its candidate lists from the last run are kept."""
+
+    def __init__(self, collision):
+        self.due = True
+        begin = type(collision).frame_begin
+
+        def frame_begin(q, qd, dt):
+            if self.due:
+                begin(collision, q, qd, dt)
+
+        collision.frame_begin = frame_begin
+
+
 def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
              panel_faces: np.ndarray, body_vertices: np.ndarray, body_faces: np.ndarray,
              attach: np.ndarray, config: NewtonConfig | None = None,
@@ -534,6 +561,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
     if late_collision is not None and cfg.late_body_contact > 0:
         _add_body_penalty(wp, late_collision, mesh, cfg.late_body_radius, cfg.late_body_contact,
                           known)
+    broad = (_Broadphase(late_collision)
+             if late_collision is not None and cfg.late_broadphase_every > 1 else None)
 
     # Start outside the (smoothed) body.
     q = wp.array(positions, dtype=wp.vec3)
@@ -635,7 +664,13 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             mesh.refit()
             known.reset()
         mu = cfg.body_friction if frame > cfg.grow_end else 0.0
-        for _ in range(cfg.substeps):
+        substeps = cfg.substeps
+        if late_start is not None and cfg.late_substeps > 0:
+            substeps = cfg.late_substeps
+        dt = 1.0 / cfg.fps / substeps
+        for sub in range(substeps):
+            if broad is not None:
+                broad.due = sub % cfg.late_broadphase_every == 0
             if mu > 0:
                 wp.copy(x_prev, state0.particle_q)
             state0.clear_forces()

@@ -136,12 +136,13 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
 # runs with their defaults (and its cached drape is shared across recipes that differ in them)
 SETTLE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
                       "late_soften_after", "late_soft_scale", "late_body_contact",
-                      "late_body_radius", "settle_frames", "body_friction")
+                      "late_body_radius", "late_broadphase_every", "late_substeps",
+                      "settle_frames", "settle_substeps", "body_friction")
 # of those, the fields only a late self-collision reads: a settle differing from an earlier one
 # only in them starts its late phase where the earlier one ended (its settle is the same)
 LATE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
                     "late_soften_after", "late_soft_scale", "late_body_contact",
-                    "late_body_radius")
+                    "late_body_radius", "late_broadphase_every", "late_substeps")
 
 
 def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
@@ -189,6 +190,7 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
             cache[key] = (coarse, cres)
     start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
+                     substeps=cfg.settle_substeps or cfg.substeps,
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
                      attach_pull=0.0,
                      max_frames=cfg.settle_frames, min_frames=min(20, cfg.settle_frames))
@@ -268,19 +270,27 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   designs, contact-vbd passed 8 of the 10 it was tried on, this one 6, together all 10
 #   (rand_1LVXR8X01T and rand_2HXLUWKM2G pass only without the body contact). It resumes
 #   coarse-vbd's settle too, so it costs its late frames only.
+# - The coarse recipes' full-mesh settle runs 2 substeps a frame (settle_substeps; 5 before),
+#   and so does the contact recipes' late self-collision (late_substeps), its broad phase once a
+#   frame (late_broadphase_every): Style3D is implicit, so the longer step is stable, damps
+#   more and comes to rest in fewer frames; the broad phase's candidate lists (pairs within
+#   4.5 mm for contact at 3 mm) hold for a frame at a settling garment's speeds. Measured on GCD
+#   designs before the 100-design run (docs/draping.md "Speed"): the settle several times
+#   faster, the late phase 1.7-8x (rand_0O9URARTRE, not at rest after 200 late frames, at rest
+#   after 69), the same designs passing, crossings alike.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0,
-              "body_friction": 0.5}
+              "body_friction": 0.5, "settle_substeps": 2}
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
                "style3d_contact_radius": 0.0015, "late_soften_after": 60,
-               "late_body_contact": 0.5}
+               "late_body_contact": 0.5, "late_substeps": 2, "late_broadphase_every": 2}
 CONTACT_PLAIN_VBD = {**CONTACT_VBD, "late_body_contact": 0.0}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
