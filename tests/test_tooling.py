@@ -181,3 +181,24 @@ def test_bench_drape_manifest_reports_the_late_self_collision_frames(tmp_path):
     assert "| b | 900 | 9 | 0 | True | [] | 50.0 | 40.0 | 77 |" in out
     assert "contact-vbd passed (1): late frames p10 / median / p90 / max 77 / 77 / 77 / 77; 50 s" in out
     assert "contact-vbd failed (1): late frames p10 / median / p90 / max 200 / 200 / 200 / 200; 270 s" in out
+
+
+def test_bench_drape_variants_refuses_a_field_of_the_shared_coarse_stage():
+    """``bench_drape.py variants`` simulates the coarse VBD stage once per design for every
+    variant: a variant setting a field that stage reads would be timed and compared on a coarse
+    drape it did not make, so it is refused before anything is draped; a bad NAME:K=V too."""
+    tool = [sys.executable, str(REPO / "tools" / "bench_drape.py"), "variants", "no-such-design"]
+    res = subprocess.run([*tool, "--variant", "now:", "--variant", "vbd6:vbd_iterations=6"],
+                         capture_output=True, text=True, cwd=REPO, timeout=300)
+    assert res.returncode != 0 and "vbd_iterations would change the shared coarse stage" in res.stderr
+    res = subprocess.run([*tool, "--variant", "settle_substeps=2"], capture_output=True,
+                         text=True, cwd=REPO, timeout=300)
+    assert res.returncode != 0 and "expected NAME:K=V" in res.stderr
+    sys.path.insert(0, str(REPO / "tools"))
+    try:
+        import bench_drape
+        assert bench_drape._parse_variant("before:settle_substeps=0,late_broadphase_every=1") == \
+            ("before", {"settle_substeps": 0, "late_broadphase_every": 1})
+        assert bench_drape._parse_variant("now:") == ("now", {})
+    finally:
+        sys.path.remove(str(REPO / "tools"))

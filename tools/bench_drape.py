@@ -5,6 +5,7 @@
     python tools/bench_drape.py blas [--busy N]       # numpy's LAPACK on the rest matrices, threads
     python tools/bench_drape.py profile -- DRAPE_ARGS # one `gcdts drape` in-process: seconds per kernel
     python tools/bench_drape.py bound DESIGN...       # the body query's distance bound on / off
+    python tools/bench_drape.py variants DESIGN... --variant NAME:K=V,... [--variant ...]
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
 ``_sim.ply`` (same vertex order): Chamfer distance (mean of both directions' mean nearest
@@ -17,7 +18,14 @@ side. ``profile`` runs ``gcdts drape DRAPE_ARGS`` in this process and prints the
 each Warp kernel (CPU launches are synchronous) and cProfile's top functions. ``bound`` drapes
 each design twice at once, with the body kernels' distance bound and querying every vertex every
 time (``--solver-set distance_bound=false``): seconds side by side and whether the drapes are
-the same file. Prints
+the same file. ``variants`` drapes each design as the default chain's first two recipes do
+(coarse-vbd, then contact-vbd when it missed a gate, resuming its settle) once per variant, a
+variant being NewtonConfig settings laid over both recipes (over the recipe's own fields, unlike
+``gcdts drape --solver-set``): e.g. ``--variant before:settle_substeps=0,late_substeps=0,late_broadphase_every=1
+--variant now:`` puts the settle and late substeps of the code before beside the defaults. The
+coarse VBD stage, which no settle or late field changes, is simulated once per design and its
+seconds given apart; each variant's settle and late phase are timed in the same process, one
+after the other. Prints
 Markdown tables; timings depend on the machine's load (printed with ``uptime``'s load average).
 """
 
@@ -302,6 +310,73 @@ def bound(args):
           f"same drape on {sum(r[2] for r in rows)} of {len(rows)}")
 
 
+def _parse_variant(text: str):
+    """``NAME:K=V,K=V`` (``NAME:`` for the recipes as they are) → (name, NewtonConfig overrides)."""
+    from gcdts.cli.drape import parse_solver_set
+    name, sep, sets = text.partition(":")
+    if not sep or not name:
+        raise SystemExit(f"--variant {text!r}: expected NAME:K=V,... (NAME: for no change)")
+    return name, parse_solver_set([s for s in sets.split(",") if s])
+
+
+def variants(args):
+    """Each design through coarse-vbd (+ contact-vbd when it missed) once per variant; the coarse
+    VBD stage shared (no variant field is read there: checked), settle and late phase timed."""
+    from gcdts.drape.job import body_and_waist, box_mesh_for, find_jobs
+    from gcdts.drape.metrics import BodySDF
+    from gcdts.drape.newton_solver import NewtonConfig
+    from gcdts.drape.pipeline import RECIPES, SETTLE_ONLY_FIELDS, drape_box_mesh
+
+    named = [_parse_variant(v) for v in args.variant]
+    for name, sets in named:
+        coarse = sorted(set(sets) - set(SETTLE_ONLY_FIELDS))
+        if coarse:
+            raise SystemExit(f"--variant {name}: {', '.join(coarse)} would change the shared "
+                             "coarse stage (only settle and late fields can vary)")
+    payload = {"body_dirs": [args.body_dir]}
+    print(f"<!-- {_load()} -->")
+    print("| design | variant | coarse stage s | settle s | late s | total s | kept | "
+          "self crossings (coarse-vbd → kept) | body crossings | still moving | passed |")
+    print("|---|---|---|---|---|---|---|---|---|---|---|")
+    totals = collections.defaultdict(list)
+    for spec in args.designs:
+        job = find_jobs([spec])[0]
+        pattern, box, _ = box_mesh_for(job, payload)
+        body, _, _, _, waist = body_and_waist(job, pattern, payload)
+        sdf = BodySDF(body.vertices, body.faces)
+        cache: dict = {}
+        coarse_s = None
+        for name, sets in named:
+            def run(recipe):
+                cfg = NewtonConfig(**{**RECIPES[recipe], **sets})
+                return drape_box_mesh(box, body.vertices, body.faces, config=cfg, sdf=sdf,
+                                      waist_level_cm=waist, coarse_cache=cache)
+            first = run("coarse-vbd")
+            info = first.solver["coarse"]
+            if not info["reused"]:
+                coarse_s = info["seconds"]
+            settle_s = first.seconds["simulate"] - info["seconds"]
+            kept, late_s, recipe = first, 0.0, "coarse-vbd"
+            if not first.ok:
+                kept, recipe = run("contact-vbd"), "contact-vbd"
+                late_s = kept.seconds["simulate"]
+            q = kept.quality
+            total = coarse_s + settle_s + late_s
+            totals[name].append(total)
+            print(f"| {job.id} | {name} | {coarse_s:.1f} | {settle_s:.1f} | {late_s:.1f} | "
+                  f"{total:.1f} | {recipe} ({kept.solver['frames']} frames) | "
+                  f"{first.quality.self_crossings} → {q.self_crossings} | {q.body_crossings} | "
+                  f"{100 * (kept.solver['non_static'] or 0):.1f}% | {'yes' if kept.ok else 'NO: ' + '/'.join(q.failure_kinds)} |",
+                  flush=True)
+    base = named[0][0]
+    print()
+    for name, _ in named:
+        t = np.asarray(totals[name])
+        ratio = np.median(t / np.asarray(totals[base]))
+        print(f"{name}: total {t.sum():.0f} s over {len(t)} designs, median {np.median(t):.0f} s; "
+              f"median per-design ratio to {base} {ratio:.2f}")
+
+
 def manifest(args):
     from gcdts.dataset.store import Manifest
     recs = list(Manifest(Path(args.run) / "manifest.jsonl").latest().values())
@@ -465,6 +540,12 @@ def main():
     bd.add_argument("designs", nargs="+", help="GCD spec folders or files")
     bd.add_argument("--body-dir", default=str(BODIES))
     bd.add_argument("--out", default=None, help="where the runs go [default: a new temp folder]")
+    va = sub.add_parser("variants")
+    va.add_argument("designs", nargs="+", help="GCD spec folders or files")
+    va.add_argument("--variant", action="append", required=True,
+                    help="NAME:K=V,... NewtonConfig settings over both recipes (repeat; the "
+                         "first is the base of the ratios)")
+    va.add_argument("--body-dir", default=str(BODIES))
     p = sub.add_parser("profile")
     p.add_argument("--top", type=int, default=25)
     p.add_argument("drape_args", nargs=argparse.REMAINDER,
@@ -479,7 +560,8 @@ def main():
     from gcdts.drape.newton_solver import one_blas_thread
 
     with one_blas_thread():   # a drape uses one core, as in gcdts drape's workers
-        {"fidelity": fidelity, "manifest": manifest, "profile": profile}[args.cmd](args)
+        {"fidelity": fidelity, "manifest": manifest, "profile": profile,
+         "variants": variants}[args.cmd](args)
 
 
 if __name__ == "__main__":
