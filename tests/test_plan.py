@@ -135,6 +135,8 @@ def test_record_rate_updates_one_stage_and_refuses_a_bad_value(tmp_path, monkeyp
     a = doc["stages"]["annotate"]
     assert a["cpu_seconds_per_sample"] == 0.25 and a["pass_rate"] == 0.8          # kept
     assert a["command"].endswith("tools/bench_annotate.py --record-rates " + str(p))
+    # the recorded source cites the docs/benchmarks.md section, as the committed table must
+    assert a["source"] == "docs/benchmarks.md § Annotation: tools/bench_annotate.py: test"
     assert "notes" not in a and doc["stages"]["drape"]["notes"] == "old"
     assert load_rates(p)["annotate"]["cpu_seconds_per_sample"] == 0.25
     before = p.read_text()

@@ -13,6 +13,9 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 RATES = REPO / "docs" / "rates.json"
+# the docs/benchmarks.md section each stage's benchmark prints its figures for: a recorded
+# rate cites it (tests/test_plan.py checks the committed table does)
+SECTIONS = {"drape": "Draping", "render": "Rendering", "annotate": "Annotation", "qa": "QA"}
 
 
 def add_flag(parser) -> None:
@@ -25,7 +28,8 @@ def add_flag(parser) -> None:
 def record_rate(stage: str, path: str | Path | None = None, *, source: str, **values) -> dict:
     """Update ``stages[stage]`` of the rates table with ``values`` (e.g.
     ``cpu_seconds_per_sample``, ``disk_mb_per_sample``, ``pass_rate``), today's date (UTC), the
-    benchmark's command line and ``source``; the other stages and fields are kept. The table
+    benchmark's command line and ``source`` (prefixed with the docs/benchmarks.md section the
+    stage's figures go to, ``SECTIONS``); the other stages and fields are kept. The table
     is checked with ``gcdts plan``'s own reader before it replaces the old one (atomically)."""
     sys.path.insert(0, str(REPO))
     from gcdts.dataset.plan import load_rates
@@ -36,7 +40,8 @@ def record_rate(stage: str, path: str | Path | None = None, *, source: str, **va
     rec.update({k: (round(v, 4) if isinstance(v, float) else v) for k, v in values.items()})
     rec["measured"] = time.strftime("%Y-%m-%d", time.gmtime())
     rec["command"] = " ".join(shlex.quote(a) for a in [Path(sys.executable).name, *sys.argv])
-    rec["source"] = source
+    section = SECTIONS.get(stage)
+    rec["source"] = f"docs/benchmarks.md § {section}: {source}" if section else source
     if "notes" not in values:
         rec.pop("notes", None)            # they described the previous measurement
     tmp = path.with_name(f".{path.name}.check")
