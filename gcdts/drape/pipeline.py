@@ -274,10 +274,11 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   and so does the contact recipes' late self-collision (late_substeps), its broad phase once a
 #   frame (late_broadphase_every): Style3D is implicit, so the longer step is stable, damps
 #   more and comes to rest in fewer frames; the broad phase's candidate lists (pairs within
-#   4.5 mm for contact at 3 mm) hold for a frame at a settling garment's speeds. Measured on GCD
-#   designs before the 100-design run (docs/draping.md "Speed"): the settle several times
-#   faster, the late phase 1.7-8x (rand_0O9URARTRE, not at rest after 200 late frames, at rest
-#   after 69), the same designs passing, crossings alike.
+#   4.5 mm for contact at 3 mm) hold for a frame at a settling garment's speeds. Side by side
+#   with 5 substeps (tools/bench_drape.py variants, 4 GCD designs): the settle 2.0-4.2x faster,
+#   the late phase 1.9-2.9x, the same designs passing; rand_0O9URARTRE, not at rest after 200
+#   late frames at 5, is at rest after 69. On the 100 designs: median 91 -> 46 s, 94 -> 93 pass
+#   (docs/benchmarks.md).
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
