@@ -595,7 +595,6 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         strain_from = (cfg.strain_from if cfg.strain_from >= 0
                        else max(cfg.sew_frames, cfg.grow_end) + 1)
 
-    dt = 1.0 / cfg.fps / cfg.substeps
     floor_y = float(body_vertices[:, 1].min()) + cfg.thickness
 
     # positions at the start of each substep, for the Coulomb friction of the body contact
@@ -664,9 +663,8 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
             mesh.refit()
             known.reset()
         mu = cfg.body_friction if frame > cfg.grow_end else 0.0
-        substeps = cfg.substeps
-        if late_start is not None and cfg.late_substeps > 0:
-            substeps = cfg.late_substeps
+        substeps = (cfg.late_substeps if late_start is not None and cfg.late_substeps > 0
+                    else cfg.substeps)
         dt = 1.0 / cfg.fps / substeps
         for sub in range(substeps):
             if broad is not None:
