@@ -1,13 +1,22 @@
 """Body–cloth and cloth–cloth crossings, counted GCD's way: exact on hand-made meshes, and GCD's
-own sims of the 5 reference samples stay under GCD's dataset limits."""
+own sims of the 5 reference samples stay under GCD's dataset limits; the Warp BVH count (the
+default) and the k-d tree count are the same."""
 
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
 from gcdts.drape.intersect import body_crossings, self_crossings, unique_edges, weld
 from gcdts.gcd import read_sample
 from gcdts.gcd.body import read_sample_body
+
+
+@pytest.fixture(params=["warp", "numpy"])
+def count(request):
+    """(self_crossings, body_crossings) of one method."""
+    m = request.param
+    return (lambda *a: self_crossings(*a, method=m)), (lambda *a: body_crossings(*a, method=m))
 
 
 def grid(n=10, size=10.0, z=0.0, offset=(0.0, 0.0)):
@@ -39,14 +48,16 @@ def merged(*meshes):
     return np.concatenate(vs), np.concatenate(fs)
 
 
-def test_a_flat_sheet_does_not_cross_itself_or_a_body_beside_it():
+def test_a_flat_sheet_does_not_cross_itself_or_a_body_beside_it(count):
+    self_crossings, body_crossings = count
     v, f = grid()
     assert self_crossings(v, f) == 0
     bv, bf = grid(z=0.5)                          # a parallel sheet 5 mm away: no crossing
     assert body_crossings(v, f, bv, bf) == 0
 
 
-def test_a_strip_through_a_sheet_counts_each_piercing_edge():
+def test_a_strip_through_a_sheet_counts_each_piercing_edge(count):
+    self_crossings, body_crossings = count
     sheet = grid()
     strip = vertical_strip()                      # 5 vertical edges + 4 diagonals pierce z = 0
     v, f = merged(sheet, strip)
@@ -69,7 +80,8 @@ def test_a_strip_through_a_sheet_counts_each_piercing_edge():
     assert body_crossings(lifted, strip[1], *sheet) == 0
 
 
-def test_touching_and_shared_vertices_do_not_count():
+def test_touching_and_shared_vertices_do_not_count(count):
+    self_crossings, body_crossings = count
     v, f = grid()
     strip_v, strip_f = vertical_strip(z0=0.0, z1=1.0)     # standing on the sheet, not through it
     assert body_crossings(strip_v, strip_f, v, f) == 0
@@ -88,7 +100,8 @@ def test_touching_and_shared_vertices_do_not_count():
     assert self_crossings(wv, wf) == 0
 
 
-def test_a_fold_pushed_through_the_sheet_is_counted():
+def test_a_fold_pushed_through_the_sheet_is_counted(count):
+    self_crossings, body_crossings = count
     v, f = grid(n=10)
     # push a band of the sheet down through a second copy of the sheet
     band = (v[:, 0] > 3.5) & (v[:, 0] < 6.5)
@@ -110,3 +123,36 @@ def test_gcd_own_sims_stay_under_gcd_limits(gcd_sample_dirs, garmentcode_assets)
         counts[d.name] = (body_crossings(v, f, body.vertices, body.faces), self_crossings(v, f))
     assert all(b <= 35 and sc <= 300 for b, sc in counts.values()), counts
     assert sum(sc for _, sc in counts.values()) > 0       # not vacuous: the pants fold over itself
+
+
+def crumpled(seed=0, n=40):
+    """A sheet crumpled by random bumps much taller than its spacing: folds through folds."""
+    v, f = grid(n=n, size=20.0)
+    rng = np.random.default_rng(seed)
+    for _ in range(12):
+        c, r, h = rng.uniform(0, 20, 2), rng.uniform(1.0, 4.0), rng.uniform(-6.0, 6.0)
+        d = np.linalg.norm(v[:, :2] - c, axis=1)
+        v[:, 2] += h * np.exp(-(d / r) ** 2)
+        v[:, 0] += 0.8 * h * np.exp(-(d / r) ** 2) * np.sign(v[:, 0] - c[0])
+    return v, f
+
+
+def test_warp_and_numpy_counts_agree_on_crumpled_sheets_and_gcd_sims(gcd_sample_dirs,
+                                                                     garmentcode_assets):
+    for seed in range(3):
+        v, f = crumpled(seed)
+        numpy_self = self_crossings(v, f, method="numpy")
+        assert numpy_self > 100                      # not vacuous: thousands of fold crossings
+        assert self_crossings(v, f, method="warp") == numpy_self
+        body = grid(n=25, size=20.0, z=0.5)          # a sheet through the crumples as the body
+        numpy_body = body_crossings(v, f, *body, method="numpy")
+        assert numpy_body > 10
+        assert body_crossings(v, f, *body, method="warp") == numpy_body
+    for d in gcd_sample_dirs:
+        s = read_sample(d)
+        body, _ = read_sample_body(d, s.measurements, [garmentcode_assets / "bodies"])
+        v, f = weld(s.sim_vertices, s.faces, s.orig_id)
+        for fn, args in ((self_crossings, (v, f)), (body_crossings, (v, f, body.vertices, body.faces))):
+            assert fn(*args, method="warp") == fn(*args, method="numpy"), (d.name, fn.__name__)
+    with pytest.raises(ValueError, match="crossing-count method"):
+        self_crossings(v, f, method="kdtree")

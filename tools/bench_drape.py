@@ -6,6 +6,7 @@
     python tools/bench_drape.py profile -- DRAPE_ARGS # one `gcdts drape` in-process: seconds per kernel
     python tools/bench_drape.py bound DESIGN...       # the body query's distance bound on / off
     python tools/bench_drape.py variants DESIGN... --variant NAME:K=V,... [--variant ...]
+    python tools/bench_drape.py crossings DIR...       # GCD's intersection counts both ways, timed
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
 ``_sim.ply`` (same vertex order): Chamfer distance (mean of both directions' mean nearest
@@ -377,6 +378,48 @@ def variants(args):
               f"median per-design ratio to {base} {ratio:.2f}")
 
 
+def crossings(args):
+    """GCD's intersection counts of every garment folder under the given folders (a drape run's
+    samples/ and failed/, GCD samples), counted both ways (gcdts.drape.intersect's ``method``):
+    the counts must agree; seconds side by side."""
+    from gcdts.drape.intersect import body_crossings, self_crossings, weld
+    from gcdts.gcd import read_sample
+    from gcdts.gcd.body import read_sample_body
+
+    dirs = sorted(d for root in map(Path, args.dirs)
+                  for d in ([root] if (root / "body_meta.json").exists() or any(root.glob("*_sim.ply"))
+                            else root.iterdir()) if d.is_dir() and any(d.glob("*_sim.ply")))
+    self_crossings(np.zeros((3, 3)), np.array([[0, 1, 2]]))      # Warp's kernel load, not timed
+    rows, differ = [], []
+    for d in dirs:
+        s = read_sample(d)
+        body, _ = read_sample_body(d, s.measurements, [Path(args.body_dir)])
+        v, f = weld(s.sim_vertices, s.faces, s.orig_id)
+        row = {"id": d.name, "vertices": len(v)}
+        for m in ("numpy", "warp"):
+            t = time.perf_counter()
+            row[m] = (body_crossings(v, f, body.vertices, body.faces, method=m),
+                      self_crossings(v, f, method=m))
+            row[m + "_s"] = time.perf_counter() - t
+        if row["numpy"] != row["warp"]:
+            differ.append(d.name)
+        rows.append(row)
+    if not rows:
+        raise SystemExit("no garment folders (with a *_sim.ply) under " + ", ".join(args.dirs))
+    ns, ws = np.array([r["numpy_s"] for r in rows]), np.array([r["warp_s"] for r in rows])
+    selfs = np.array([r["numpy"][1] for r in rows])
+    print(f"{len(rows)} garments ({int(np.median([r['vertices'] for r in rows]))} vertices "
+          f"median; self crossings median {int(np.median(selfs))}, max {selfs.max()}); counts "
+          f"the same on {len(rows) - len(differ)}" + (f", differ on {', '.join(differ)}" if differ else ""))
+    print("| method | seconds median | p90 | max | sum |")
+    print("|---|---|---|---|---|")
+    for name, x in (("numpy (k-d tree pairs)", ns), ("warp (BVH)", ws)):
+        print(f"| {name} | {np.median(x):.3f} | {np.percentile(x, 90):.3f} | {x.max():.3f} | {x.sum():.1f} |")
+    print(f"| ratio warp / numpy | {np.median(ws / ns):.3f} | | | {ws.sum() / ns.sum():.3f} |")
+    if differ:
+        raise SystemExit(1)
+
+
 def manifest(args):
     from gcdts.dataset.store import Manifest
     recs = list(Manifest(Path(args.run) / "manifest.jsonl").latest().values())
@@ -546,6 +589,9 @@ def main():
                     help="NAME:K=V,... NewtonConfig settings over both recipes (repeat; the "
                          "first is the base of the ratios)")
     va.add_argument("--body-dir", default=str(BODIES))
+    cr = sub.add_parser("crossings")
+    cr.add_argument("dirs", nargs="+", help="garment folders, or folders of them")
+    cr.add_argument("--body-dir", default=str(BODIES))
     p = sub.add_parser("profile")
     p.add_argument("--top", type=int, default=25)
     p.add_argument("drape_args", nargs=argparse.REMAINDER,
@@ -561,7 +607,7 @@ def main():
 
     with one_blas_thread():   # a drape uses one core, as in gcdts drape's workers
         {"fidelity": fidelity, "manifest": manifest, "profile": profile,
-         "variants": variants}[args.cmd](args)
+         "variants": variants, "crossings": crossings}[args.cmd](args)
 
 
 if __name__ == "__main__":
