@@ -161,10 +161,10 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
     from gcdts.drape import pipeline
 
     order = list(pipeline.DEFAULT_RECIPES)
-    assert order == ["coarse-vbd", "contact-vbd", "contact-plain-vbd", "limited-vbd", "staged",
-                     "soft-vbd", "snap"]
+    assert order == ["coarse-vbd", "contact-vbd", "contact-plain-vbd", "contact-fine-vbd",
+                     "limited-vbd", "staged", "soft-vbd", "snap"]
     cv, lv, sv, hv, ct = "coarse-vbd", "limited-vbd", "soft-vbd", "hang-vbd", "contact-vbd"
-    cp = "contact-plain-vbd"
+    cp, cf = "contact-plain-vbd", "contact-fine-vbd"
     for outcomes, fallback, tried, kept, recipe in [
             ((None,), True, [cv], 1.0, cv),
             ((STRETCH, None), True, [cv, lv], 2.0, lv),
@@ -180,7 +180,8 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
             ((SELF, BODY, None), True, [cv, ct, cp], 3.0, cp),
             ((SELF, None), True, [cv, ct], 2.0, ct),
             ((SELF, SELF, None), True, [cv, ct, cp], 3.0, cp),
-            ((SELF, SELF, SELF), True, [cv, ct, cp], 1.0, cv),   # nothing else targets self
+            ((SELF, SELF, SELF, None), True, [cv, ct, cp, cf], 4.0, cf),
+            ((SELF, SELF, SELF, SELF), True, [cv, ct, cp, cf], 1.0, cv),   # nothing else targets self
             ((STRETCH,), False, [cv], 1.0, cv)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
@@ -375,6 +376,8 @@ def test_contact_vbd_resumes_coarse_vbds_settle(monkeypatch, gcd_sample_dirs):
     assert np.array_equal(prior.positions, settle.positions)
     # contact-plain-vbd after it: coarse-vbd's settle again, not contact-vbd's end
     _, info = run("contact-plain-vbd", cache)
+    assert info["settle_resumed"] and calls[-1][1] is prior
+    _, info = run("contact-fine-vbd", cache)       # its late phase's own substeps: resumed too
     assert info["settle_resumed"] and calls[-1][1] is prior
     _, info = run("limited-vbd", cache)
     assert not info["settle_resumed"] and calls[-1][1] is None

@@ -523,7 +523,7 @@ def _acceptance_tables(recs, done, failed):
               + (f"{np.median(med):.2f} / {np.percentile(med, 90):.2f} / {med.max():.2f}" if len(med) else "–")
               + f" | {np.median(st) if st else float('nan'):.3f} |")
     # the self-contact fallbacks: self crossings of the first attempt and each one's own
-    for recipe in ("contact-vbd", "contact-plain-vbd"):
+    for recipe in ("contact-vbd", "contact-plain-vbd", "contact-fine-vbd"):
         rows = []
         for r in recs:
             atts = _attempts(r)

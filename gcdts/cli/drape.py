@@ -106,10 +106,11 @@ def solver_options(command):
                               "(coarse-vbd: VBD on a 3 cm mesh, settled on the full mesh; "
                               "contact-vbd: the same, its settle ending with cloth "
                               "self-collision and the body contact in that solve; "
-                              "contact-plain-vbd: the same without the body contact; limited-vbd: coarse-vbd with strain limiting; "
+                              "contact-plain-vbd: the same without the body contact; contact-fine-vbd: "
+                              "contact-vbd's late phase at 5 substeps a frame; limited-vbd: coarse-vbd with strain limiting; "
                               "staged: staged sewing, Style3D; soft-vbd: VBD on a 2 cm mesh, "
                               "softer bending; snap: seams closed at once; hang-vbd: soft-vbd "
-                              "with a longer, less damped coarse stage). Default: the first seven "
+                              "with a longer, less damped coarse stage). Default: the first eight "
                               "in that order (hang-vbd is tried only when named)."),
             click.option("--fallback/--no-fallback", default=True, show_default=True,
                          help="When a drape misses a gate, try the next recipe; with "

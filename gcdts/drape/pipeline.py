@@ -15,6 +15,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from gcdts.drape.boxmesh import BoxMesh
+from gcdts.drape.intersect import self_crossings
 from gcdts.drape.metrics import BodySDF, DrapeQuality, measure
 from gcdts.errors import GcdtsError, PatternError
 from gcdts.pattern import pattern_edges
@@ -145,17 +146,13 @@ LATE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius
                     "late_body_radius", "late_broadphase_every", "late_substeps")
 
 
-def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
-                      body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
-                      waist_cm: float | None, cache: dict | None = None):
-    """Drape a box mesh of the same pattern at ``cfg.coarse_spacing`` with ``cfg.solver``, carry
-    the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
-    (rest coordinates ``rest`` m, waist ring ``attach``) there with Style3D for
-    ``cfg.settle_frames`` (body at full size, no sewing, the waist held at the height the coarse
-    drape left it: with a floor instead, dresses crept up the body; strain limiting in this
-    settle only, the coarse mesh is carried over whatever its stretch). Returns (the settle's
-    SimResult with the coarse frames added, a record of the coarse stage). ``cache``: see
-    :func:`drape_box_mesh`."""
+def _coarse_stage(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
+                  waist_cm: float | None, cache: dict | None = None):
+    """The coarse stage of a coarse recipe: ``box``'s pattern draped at ``cfg.coarse_spacing``
+    with ``cfg.solver`` and carried to ``box`` (welded vertices, m). Returns (coarse box mesh, its
+    SimResult, cache key, whether it came from ``cache``, the carried positions, their self
+    crossings: the crossings the full-mesh settle starts with; recorded, the carried coarse folds
+    make many of those a contact recipe untangles, rand_0BYYF4ET0T 571 of the settle's 1,325)."""
     from dataclasses import replace
 
     from gcdts.drape.boxmesh import build_box_mesh
@@ -188,7 +185,36 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
                         waist_height=None if waist_cm is None else waist_cm / 100.0)
         if cache is not None:
             cache[key] = (coarse, cres)
-    start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
+    skey = ("start", key)
+    if cache is not None and skey in cache:
+        start, crossings = cache[skey]
+    else:
+        start = transfer_positions(coarse, cres.positions[coarse.orig_id], box)
+        crossings = self_crossings(start * 100.0, box.welded_faces)
+        if cache is not None:
+            cache[skey] = (start, crossings)
+    return coarse, cres, key, reused, start, crossings
+
+
+def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
+                      body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
+                      waist_cm: float | None, cache: dict | None = None):
+    """Drape a box mesh of the same pattern at ``cfg.coarse_spacing`` with ``cfg.solver``, carry
+    the result to ``box`` through the panels (:mod:`gcdts.drape.transfer`) and settle ``box``
+    (rest coordinates ``rest`` m, waist ring ``attach``) there with Style3D for
+    ``cfg.settle_frames`` (body at full size, no sewing, the waist held at the height the coarse
+    drape left it: with a floor instead, dresses crept up the body; strain limiting in this
+    settle only, the coarse mesh is carried over whatever its stretch). Returns (the settle's
+    SimResult with the coarse frames added, a record of the coarse stage). ``cache``: see
+    :func:`drape_box_mesh`."""
+    from dataclasses import replace
+
+    from gcdts.drape.newton_solver import NewtonConfig, simulate
+
+    bv = body_vertices / 100.0
+    defaults = NewtonConfig()
+    coarse, cres, key, reused, start, start_crossings = _coarse_stage(
+        box, body_vertices, body_faces, cfg, waist_cm, cache)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
                      substeps=cfg.settle_substeps or cfg.substeps,
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
@@ -209,7 +235,7 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
     info = {"spacing_cm": cfg.coarse_spacing, "n_vertices": int(coarse.n_orig),
             "frames": cres.frames, "settled": cres.settled, "final_speed": cres.final_speed,
             "seconds": 0.0 if reused else round(cres.seconds, 3), "reused": reused,
-            "settle_resumed": settle_resumed}
+            "settle_resumed": settle_resumed, "start_self_crossings": start_crossings}
     res.frames += cres.frames
     return res, info
 
@@ -279,6 +305,13 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   the late phase 1.9-2.9x, the same designs passing; rand_0O9URARTRE, not at rest after 200
 #   late frames at 5, is at rest after 69. On the 100 designs: median 91 -> 46 s, 94 -> 93 pass
 #   (docs/benchmarks.md).
+# - contact-fine-vbd (fourth, for self intersections): contact-vbd's late self-collision at
+#   Newton's own schedule, 5 substeps a frame and the broad phase every substep (the late phase
+#   before the fewer substeps above), for the garments the two faster contact recipes leave
+#   moving at their cap: of the four such losses of the 100-design run tried
+#   (tools/bench_drape.py variants), rand_3F83YWFDRI and rand_UDXAH0PZDZ come to rest and pass
+#   every gate (rand_DSFACBRTWX 2.2% and rand_8E20IU2H9F 33% of the vertices still moving), at
+#   ~200-270 s of late phase each. It resumes coarse-vbd's settle too.
 # - snap: the seams close at once, the body grows back over frames 10-60, the waist is held at
 #   its height; fewer edges near rest length, but its abrupt closing crumples some flared panels
 #   the others leave standing off the body.
@@ -293,14 +326,16 @@ CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
                "style3d_contact_radius": 0.0015, "late_soften_after": 60,
                "late_body_contact": 0.5, "late_substeps": 2, "late_broadphase_every": 2}
 CONTACT_PLAIN_VBD = {**CONTACT_VBD, "late_body_contact": 0.0}
+CONTACT_FINE_VBD = {**CONTACT_VBD, "late_substeps": 5, "late_broadphase_every": 1}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
-           "contact-vbd": CONTACT_VBD, "contact-plain-vbd": CONTACT_PLAIN_VBD}
+           "contact-vbd": CONTACT_VBD, "contact-plain-vbd": CONTACT_PLAIN_VBD,
+           "contact-fine-vbd": CONTACT_FINE_VBD}
 # hang-vbd is not in the default chain: it brought the 12 resting failures of the 100-design
 # run 0.7-4.9 cm closer to the body than coarse-vbd's coarse stage but none under the gate
 # (docs/benchmarks.md), at 4-10 min each
-DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "contact-plain-vbd", "limited-vbd", "staged",
-                   "soft-vbd", "snap")
+DEFAULT_RECIPES = ("coarse-vbd", "contact-vbd", "contact-plain-vbd", "contact-fine-vbd",
+                   "limited-vbd", "staged", "soft-vbd", "snap")
 # As a fallback, a recipe is tried only when the first drape made missed a gate of a kind it can
 # fix (the kind each missed gate records, DrapeQuality.failure_kinds; an attempt that raised
 # counts as "other"). Only the first drape's kinds count: the fallbacks were measured on what
@@ -325,6 +360,7 @@ RECIPE_TARGETS = {
     "hang-vbd": {"fell"},
     "contact-vbd": {"self", "body"},
     "contact-plain-vbd": {"self"},
+    "contact-fine-vbd": {"self"},
 }
 
 
