@@ -207,9 +207,14 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
         assert "snap" not in by or by["snap"].sew_frames == 0
         assert ct not in by or (by[ct].solver == "vbd" and by[ct].self_contact
                                 and by[ct].coarse_spacing == 3.0 and by[ct].strain_limit == 0.0)
-        assert all(c.self_contact == (name in (ct, cp)) for name, c in by.items())
+        assert all(c.self_contact == (name in (ct, cp, cf)) for name, c in by.items())
         assert ct not in by or by[ct].late_body_contact == 0.5
         assert cp not in by or (by[cp].late_body_contact == 0.0 and by[cp].self_contact_last == 200)
+        # contact-fine-vbd: contact-vbd's late phase at Newton's schedule (5 substeps, a broad
+        # phase each), the rest of contact-vbd as it is
+        assert cf not in by or ((by[cf].late_substeps, by[cf].late_broadphase_every) == (5, 1)
+                                and by[cf].late_body_contact == 0.5
+                                and by[cf].settle_substeps == 2)
         assert "soft-vbd" not in by or (by["soft-vbd"].solver == "vbd"
                                         and by["soft-vbd"].coarse_spacing == 2.0
                                         and by["soft-vbd"].bend_ke == 0.1)
@@ -232,7 +237,7 @@ def test_recipes_fall_back_to_the_ones_that_target_the_missed_gates(monkeypatch)
     # that first shows after a stretch failure's fallback does not go back to it
     for outcomes, tried, kept in [((SELF, None), [cv, ct], 2.0),
                                   ((STRETCH, SELF, SELF), [cv, lv, "staged"], 1.0),
-                                  ((SELF, SELF, SELF), [cv, ct, cp], 1.0)]:
+                                  ((SELF, SELF, SELF, SELF), [cv, ct, cp, cf], 1.0)]:
         drape, calls = _fake_drape(pipeline, outcomes)
         monkeypatch.setattr(pipeline, "drape_box_mesh", drape)
         r = pipeline.drape_with_recipes(None, None, None, sdf=object())
@@ -383,3 +388,46 @@ def test_contact_vbd_resumes_coarse_vbds_settle(monkeypatch, gcd_sample_dirs):
     assert not info["settle_resumed"] and calls[-1][1] is None
     _, info = run("contact-vbd", None)
     assert not info["settle_resumed"] and calls[-1][1] is None
+
+
+def test_the_coarse_stage_records_the_crossings_its_carried_drape_starts_with(monkeypatch,
+                                                                            gcd_sample_dirs):
+    """_coarse_then_fine records the self crossings of the coarse drape carried to the full mesh
+    (start_self_crossings), counted once per coarse stage: none for a coarse drape that is the
+    box mesh as laid out, many when the coarse drape's front is pushed through its back."""
+    from gcdts.drape import newton_solver, pipeline
+    from gcdts.drape.intersect import self_crossings
+    from gcdts.drape.transfer import transfer_positions
+
+    fold = {"on": False}
+    coarse_out = {}
+
+    def simulate(positions, faces, panel_uv, panel_faces, bv, bf, attach, config, **kw):
+        p = np.asarray(positions, float).copy()
+        if config.solver == "vbd":                      # the coarse stage
+            if fold["on"]:
+                z = np.median(p[:, 2])
+                front = p[:, 2] > z
+                p[front, 2] = z - 3.0 * (p[front, 2] - z)   # the front pushed through the back
+            coarse_out["p"] = p
+        return newton_solver.SimResult(p, 3, 0.0, True, 0.0, velocities=np.zeros_like(p))
+
+    monkeypatch.setattr(newton_solver, "simulate", simulate)
+    box, body, rest, attach = _settle_inputs(gcd_sample_dirs[0])
+    cfg = newton_solver.NewtonConfig(**pipeline.RECIPES["coarse-vbd"])
+    counts = []
+    for on in (False, True):
+        fold["on"] = on
+        cache: dict = {}
+        _, info = pipeline._coarse_then_fine(box, rest, attach, body.vertices, body.faces, cfg,
+                                             None, cache)
+        coarse = next(v[0] for k, v in cache.items() if k[0] != "settle" and k[0] != "start")
+        start = transfer_positions(coarse, coarse_out["p"][coarse.orig_id], box)
+        assert info["start_self_crossings"] == self_crossings(start * 100.0, box.welded_faces)
+        counts.append(info["start_self_crossings"])
+        # a second recipe on the same coarse stage takes the count from the cache
+        _, again = pipeline._coarse_then_fine(
+            box, rest, attach, body.vertices, body.faces,
+            newton_solver.NewtonConfig(**pipeline.RECIPES["contact-vbd"]), None, cache)
+        assert again["reused"] and again["start_self_crossings"] == counts[-1]
+    assert counts[0] < counts[1] and counts[1] > 50, counts
