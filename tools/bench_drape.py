@@ -383,6 +383,7 @@ def crossings(args):
     samples/ and failed/, GCD samples), counted both ways (gcdts.drape.intersect's ``method``):
     the counts must agree; seconds side by side."""
     from gcdts.drape.intersect import body_crossings, self_crossings, weld
+    from gcdts.errors import GcdtsError
     from gcdts.gcd import read_sample
     from gcdts.gcd.body import read_sample_body
 
@@ -390,9 +391,13 @@ def crossings(args):
                   for d in ([root] if (root / "body_meta.json").exists() or any(root.glob("*_sim.ply"))
                             else root.iterdir()) if d.is_dir() and any(d.glob("*_sim.ply")))
     self_crossings(np.zeros((3, 3)), np.array([[0, 1, 2]]))      # Warp's kernel load, not timed
-    rows, differ = [], []
+    rows, differ, unread = [], [], []
     for d in dirs:
-        s = read_sample(d)
+        try:
+            s = read_sample(d)
+        except GcdtsError as exc:           # e.g. a box mesh gcdts.gcd rejects: named, skipped
+            unread.append(f"{d.name} ({exc})")
+            continue
         body, _ = read_sample_body(d, s.measurements, [Path(args.body_dir)])
         v, f = weld(s.sim_vertices, s.faces, s.orig_id)
         row = {"id": d.name, "vertices": len(v)}
@@ -416,6 +421,8 @@ def crossings(args):
     for name, x in (("numpy (k-d tree pairs)", ns), ("warp (BVH)", ws)):
         print(f"| {name} | {np.median(x):.3f} | {np.percentile(x, 90):.3f} | {x.max():.3f} | {x.sum():.1f} |")
     print(f"| ratio warp / numpy | {np.median(ws / ns):.3f} | | | {ws.sum() / ns.sum():.3f} |")
+    for u in unread:
+        print(f"not read: {u}")
     if differ:
         raise SystemExit(1)
 
