@@ -155,3 +155,43 @@ def test_narrow_slots_are_refined_until_the_outline_is_recovered(tmp_path):
     box = build_box_mesh(pattern, 1.0)
     _check_conventions(box, pattern)
     _roundtrip(tmp_path, box)
+
+
+def test_a_panel_sewn_all_round_gets_a_vertex_of_its_own(tmp_path):
+    """A narrow cuff sewn along every edge (as rand_YBV26UQUBL's sleeve cuffs): no lattice point
+    fits inside it, so every vertex of it would be a stitch vertex and GCD's format could not
+    name its UV island (gcdts.gcd rejects such a box mesh). The builder adds one interior point;
+    the coarse drape meshes of the pipeline (own_vertex=False) do without."""
+    from gcdts.errors import SampleError
+    from gcdts.pattern import pattern_from_dict
+
+    def rect(w, h, t):
+        return {"translation": t, "rotation": [0, 0, 0],
+                "vertices": [[0, 0], [w, 0], [w, h], [0, h]],
+                "edges": [{"endpoints": [i, (i + 1) % 4]} for i in range(4)]}
+    spec = {"pattern": {"panels": {
+        "sleeve": rect(20, 30, [0, 100, 0]),
+        "cuff": rect(20, 1.2, [0, 98, 0]),            # 1.2 cm: under 2 x 0.6 cm of clearance
+        "skirt": rect(20, 6, [0, 90, 0]),
+        "tab_l": rect(3, 1.2, [-5, 98, 0]), "tab_r": rect(3, 1.2, [22, 98, 0])},
+        "stitches": [[{"panel": "cuff", "edge": 2}, {"panel": "sleeve", "edge": 0}],
+                     [{"panel": "cuff", "edge": 0}, {"panel": "skirt", "edge": 2}],
+                     [{"panel": "cuff", "edge": 3}, {"panel": "tab_l", "edge": 1}],
+                     [{"panel": "cuff", "edge": 1}, {"panel": "tab_r", "edge": 3}]],
+        "panel_order": ["sleeve", "cuff", "skirt", "tab_l", "tab_r"]},
+        "properties": {"curvature_coords": "relative", "units_in_meter": 100}}
+    pattern = pattern_from_dict(spec, name="cuffed")
+    cuff = pattern.panel_order.index("cuff")
+    plain = build_box_mesh(pattern, 1.0, own_vertex=False)
+    assert np.all(plain.orig_id[plain.vertex_panel == cuff] < plain.n_stitch_vertices)
+    with pytest.raises(SampleError, match="no non-stitch vertex"):
+        _roundtrip(tmp_path, plain, "plain")
+    box = build_box_mesh(pattern, 1.0)
+    own = box.orig_id[box.vertex_panel == cuff] >= box.n_stitch_vertices
+    assert own.sum() == 1                            # one interior point, the rest unchanged
+    _check_conventions(box, pattern)
+    _roundtrip(tmp_path, box, "own")
+    # panels with a free edge or room for the lattice are built as before
+    for name in ("sleeve", "skirt"):
+        p = pattern.panel_order.index(name)
+        assert (np.sum(box.vertex_panel == p) == np.sum(plain.vertex_panel == p))

@@ -132,9 +132,13 @@ def _edge_fractions(pattern: Pattern, lengths: dict, spacing: float) -> dict:
     return {key: np.linspace(0.0, 1.0, n + 1) for key, n in count.items()}
 
 
-def build_box_mesh(pattern: Pattern, spacing: float = 1.0) -> BoxMesh:
+def build_box_mesh(pattern: Pattern, spacing: float = 1.0, own_vertex: bool = True) -> BoxMesh:
     """Triangulate and sew ``pattern`` at ~``spacing`` cm (GCD uses ~1 cm). Raises
-    :class:`PatternError` when a panel cannot be triangulated."""
+    :class:`PatternError` when a panel cannot be triangulated. ``own_vertex``: a panel sewn
+    along every edge gets an interior point even when it is too narrow for the lattice (a
+    cuff sewn to a sleeve and a cuff skirt, ``rand_YBV26UQUBL``), so every panel has a
+    non-stitch vertex, which GCD's format names its UV island by (``gcdts.gcd`` reads such a box
+    mesh back); False (the pipeline's coarse drape meshes, never written): none added."""
     batch, rows = pattern_edges(pattern)
     row_of = {r: i for i, r in enumerate(rows)}
     areas = panel_areas(batch, rows)
@@ -161,7 +165,8 @@ def build_box_mesh(pattern: Pattern, spacing: float = 1.0) -> BoxMesh:
                 pts.append(p[:-1])
                 owner += [(key, i) for i in range(len(s) - 1)]
             boundary = np.concatenate(pts)
-            pm = triangulate_panel(boundary, spacing)
+            sewn_all_round = own_vertex and all(key in partner for key in keys)
+            pm = triangulate_panel(boundary, spacing, min_interior=1 if sewn_all_round else 0)
             meshes[name] = (pm, owner, keys)
             for i in pm.missing:
                 splits.append(owner[i])

@@ -164,7 +164,8 @@ def _coarse_stage(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarra
     # with (GCD's static rule there ran the tiered dress rand_ZQFHURJ27G 185 coarse frames instead
     # of ~70, 7x the time, for the same drape), and without self-contact (VBD's cloth contact on
     # the 3 cm mesh left the crossings of the final drape as they were at 3x the coarse time;
-    # the coarse drapes measured had none: they arise in the full-mesh settle)
+    # the coarse drape does carry some: rand_II3XMGEYXT / rand_0BYYF4ET0T 113 / 167 on the
+    # 3 cm mesh, 433 / 571 carried to the full mesh, 1,028 / 1,325 after its settle)
     # (the settle's own settings reset, so recipes that differ only in the settle share it)
     defaults = NewtonConfig()
     ccfg = replace(cfg, coarse_spacing=0.0, strain_limit=0.0, settle_rule="p95",
@@ -178,7 +179,7 @@ def _coarse_stage(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarra
     if reused:
         coarse, cres = cache[key]
     else:
-        coarse = build_box_mesh(box.pattern, cfg.coarse_spacing)
+        coarse = build_box_mesh(box.pattern, cfg.coarse_spacing, own_vertex=False)
         cres = simulate(coarse.welded_vertices / 100.0, coarse.welded_faces,
                         rest_coordinates(coarse) / 100.0, coarse.faces, bv, body_faces,
                         coarse.labelled_vertices("lower_interface"), ccfg,

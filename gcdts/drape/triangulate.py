@@ -76,9 +76,12 @@ def hex_lattice(lo: np.ndarray, hi: np.ndarray, spacing: float) -> np.ndarray:
 
 
 def triangulate_panel(boundary: np.ndarray, spacing: float = 1.0,
-                      clearance: float = 0.6) -> PanelMesh:
+                      clearance: float = 0.6, min_interior: int = 0) -> PanelMesh:
     """Triangulate the polygon ``boundary`` [B, 2] (closed loop, no repeated last point) with
-    interior points ~``spacing`` cm apart. See the module docstring."""
+    interior points ~``spacing`` cm apart. See the module docstring. ``min_interior`` 1: a
+    panel too narrow for any lattice point gets one interior point all the same, the point of a
+    finer lattice farthest from the outline (a box mesh panel whose every edge is sewn needs a
+    vertex of its own: GCD's format names a panel's UV island by its non-stitch vertices)."""
     boundary = np.asarray(boundary, float)
     nb = len(boundary)
     lo, hi = boundary.min(axis=0), boundary.max(axis=0)
@@ -89,6 +92,11 @@ def triangulate_panel(boundary: np.ndarray, spacing: float = 1.0,
     lattice = lattice[keep]
     if len(lattice):
         lattice = lattice[segment_distance(lattice, boundary) >= clearance * spacing]
+    if len(lattice) < min_interior:
+        fine = hex_lattice(lo, hi, spacing / 8.0)
+        fine = fine[points_in_polygon(fine, boundary)]
+        if len(fine):
+            lattice = fine[[int(np.argmax(segment_distance(fine, boundary)))]]
     pts = np.concatenate([boundary, lattice]) if len(lattice) else boundary.copy()
     tri = Delaunay(pts).simplices.astype(np.int64)
     cent = pts[tri].mean(axis=1)
