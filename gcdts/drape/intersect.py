@@ -147,7 +147,8 @@ def weld(vertices: np.ndarray, faces: np.ndarray, orig_id: np.ndarray):
     return v, f[good]
 
 
-# --- the same count on Warp's BVH (the default: ~20x faster than the k-d tree pairs) ---------
+# --- the same count on Warp's BVH (the default; on the 99 drapes of a 100-design run 0.35x the
+# k-d tree pairs' seconds per garment, median, and 0.22x in all: docs/benchmarks.md) ---------
 _KERNEL = None
 
 
@@ -159,6 +160,7 @@ def _warp_kernel():
         wp.config.quiet = True
         wp.init()
         wp.config.quiet = True
+        wp.ScopedTimer.enabled = False      # the module-load timer prints otherwise (as newton_solver)
 
         @wp.kernel
         def edge_hits(bvh: wp.uint64, ev: wp.array(dtype=wp.vec3d), edges: wp.array(dtype=wp.vec2i),
@@ -173,7 +175,6 @@ def _warp_kernel():
             q0 = ev[e[0]]
             q1 = ev[e[1]]
             d = q1 - q0
-            zero = wp.float64(0.0)
             one = wp.float64(1.0)
             n = int(0)
             query = wp.bvh_query_aabb(bvh, lo[i], hi[i])
