@@ -68,4 +68,6 @@ def test_gcd_rule_is_the_default_and_the_coarse_stage_keeps_its_schedule(monkeyp
         pipeline._coarse_then_fine(box, pipeline.rest_coordinates(box) / 100, np.zeros(0, int),
                                    np.zeros((3, 3)), np.zeros((1, 3), int),
                                    NewtonConfig(**recipe), None, cache)
-    assert len(cache) == 1 and [c.solver for c in seen] == ["vbd", "style3d", "style3d"]
+    # one coarse drape (and one record of the crossings it carries into the settle)
+    assert sorted(k[0] == "start" for k in cache) == [False, True]
+    assert [c.solver for c in seen] == ["vbd", "style3d", "style3d"]
