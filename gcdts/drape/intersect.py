@@ -156,11 +156,8 @@ def _warp_kernel():
     """The edge-triangle crossing kernel (compiled once into Warp's kernel cache)."""
     global _KERNEL
     if _KERNEL is None:
-        import warp as wp
-        wp.config.quiet = True
-        wp.init()
-        wp.config.quiet = True
-        wp.ScopedTimer.enabled = False      # the module-load timer prints otherwise (as newton_solver)
+        from gcdts.drape.warp_setup import quiet_warp
+        wp = quiet_warp()
 
         @wp.kernel
         def edge_hits(bvh: wp.uint64, ev: wp.array(dtype=wp.vec3d), edges: wp.array(dtype=wp.vec2i),

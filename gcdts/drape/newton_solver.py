@@ -56,13 +56,8 @@ def _warp():
     """Import warp/newton lazily (a few seconds; kernels compile once into warp's cache)."""
     global _WP
     if _WP is None:
-        import warp as wp
-        wp.config.quiet = True
-        wp.init()
-        import newton  # noqa: F401
-        # Kernel-load and precompute timers print to stdout on every drape: silence them.
-        wp.config.quiet = True
-        wp.ScopedTimer.enabled = False
+        from gcdts.drape.warp_setup import quiet_warp
+        wp = quiet_warp(with_newton=True)
         _WP = wp
         _define_kernels(wp)
     return _WP

@@ -101,8 +101,8 @@ def _warp():
     """warp with this module's kernels (imported lazily, as in gcdts.drape.newton_solver)."""
     import warp as wp
     if not _KERNELS:
-        wp.config.quiet = True
-        wp.init()
+        from gcdts.drape.warp_setup import quiet_warp
+        quiet_warp()
 
         @wp.kernel
         def edges(q: wp.array(dtype=wp.vec3), ei: wp.array(dtype=int), ej: wp.array(dtype=int),
