@@ -125,6 +125,10 @@ class NewtonConfig:
     sew_gravity: float = 0.0          # gravity scale while sewing
     solver: str = "style3d"           # "style3d" or "vbd" (Newton's vertex block descent)
     vbd_iterations: int = 10          # VBD sweeps per substep
+    vbd_bending: str = "own"          # VBD's dihedral bending: "own" (gcdts.drape.vbd_bending:
+                                      # the same energy, each vertex's own gradient in closed
+                                      # form, ~3x faster a substep on the coarse meshes) or
+                                      # "newton" (Newton's evaluation)
     self_contact: bool = False        # VBD cloth-cloth contact (Newton's particle self-contact:
                                       # vertex-triangle and edge-edge, within self_contact_radius)
     self_contact_radius: float = 0.002   # m kept between cloth layers
@@ -424,7 +428,8 @@ def _build(cfg: NewtonConfig, wp, newton, positions, faces, panel_uv, panel_face
         if getattr(model, "edge_rest_angle", None) is not None:
             model.edge_rest_angle.zero_()
         if not cfg.self_contact:
-            return model, SolverVBD(model, iterations=cfg.vbd_iterations)
+            from gcdts.drape.vbd_bending import make_vbd_solver
+            return model, make_vbd_solver(model, cfg.vbd_iterations, cfg.vbd_bending)
         return model, SolverVBD(model, iterations=cfg.vbd_iterations,
                                 particle_enable_self_contact=True,
                                 particle_self_contact_radius=cfg.self_contact_radius,
