@@ -112,6 +112,38 @@ def test_late_broad_phase_every_few_substeps_and_fewer_late_substeps(monkeypatch
     assert not np.array_equal(late.positions, every.positions)
 
 
+def test_late_iterations_set_the_late_phases_nonlinear_iterations(monkeypatch):
+    """late_iterations / late_linear_iterations: Style3D's non-linear (and PCG) iterations per
+    substep once the late self-collision is on; the frames before keep ``iterations``."""
+    from newton._src.solvers.style3d.collision.collision import Collision
+    from newton.solvers import SolverStyle3D
+
+    solves, iters = [], []
+    accumulate, step = Collision.accumulate_contact_force, SolverStyle3D.step
+
+    def spy_accumulate(self, dt, *args, **kw):
+        solves.append(dt)
+        return accumulate(self, dt, *args, **kw)
+
+    def spy_step(self, *args, **kw):
+        iters.append((self.config.iterations, self.config.linear_iterations))
+        return step(self, *args, **kw)
+
+    monkeypatch.setattr(Collision, "accumulate_contact_force", spy_accumulate)
+    monkeypatch.setattr(SolverStyle3D, "step", spy_step)
+    pos, uv, faces, body, body_faces = _crossed_sheets()
+    cfg = NewtonConfig(max_frames=3, min_frames=3, sew_frames=0, grow_end=0, smooth_iterations=0,
+                       strain_limit=0.0, self_contact=True, self_contact_last=10,
+                       late_iterations=2, late_linear_iterations=6)
+    late = simulate(pos, faces, uv, faces, body, body_faces, np.zeros(0, int), cfg)
+    assert late.frames == 13
+    assert len(solves) == 10 * cfg.substeps * 2             # 2 non-linear iterations a substep
+    linear = SolverStyle3D.Config().linear_iterations
+    assert iters[:3 * cfg.substeps] == [(cfg.iterations, linear)] * (3 * cfg.substeps)
+    assert set(iters[3 * cfg.substeps:]) == {(2, 6)}
+    assert self_crossings(late.positions, faces) == 0
+
+
 def test_late_self_collision_resumed_from_the_settle_is_the_whole_run():
     """simulate(resume=...): the settle before the late self-collision is the run without
     self-collision frame for frame, so contact-vbd goes on from coarse-vbd's end instead of

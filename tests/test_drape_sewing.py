@@ -342,6 +342,9 @@ def test_attempts_share_an_identical_coarse_stage(monkeypatch, gcd_sample_dirs):
     assert settle.max_frames == 200 and settle.strain_limit == 0.05
     # the settle at 2 substeps a frame (settle_substeps), the coarse VBD stage at the default 5
     assert settle.substeps == 2 and coarse.substeps == 5 and coarse.settle_substeps == 0
+    # the settle's Style3D iterations (settle_iterations), none of the coarse stage's business
+    assert settle.iterations == (cfg.settle_iterations or cfg.iterations)
+    assert coarse.settle_iterations == 0
     # Coulomb friction against the body in the settle only (the coarse stage keeps its tuned
     # contact), and no inward waist pull there (it disturbed nearly static garments)
     assert settle.body_friction == 0.5 and coarse.body_friction == 0.0

@@ -13,7 +13,7 @@ import pytest
 from gcdts.drape.boxmesh import build_box_mesh
 from gcdts.drape.newton_solver import NewtonConfig, _build, _warp
 from gcdts.drape.pipeline import RECIPES, rest_coordinates
-from gcdts.drape.vbd_bending import _bending_kernel, make_vbd_solver
+from gcdts.drape.vbd_bending import _bending_kernel, make_vbd_solver, newton_bending_kernel
 from gcdts.pattern import load_pattern
 
 SPECS = Path(__file__).resolve().parents[2] / "shared" / "data" / "gcd" / "specs"
@@ -105,29 +105,6 @@ def test_a_wrong_gradient_sign_is_caught():
 
 def test_matches_newtons_bending_on_a_gcd_coarse_mesh(coarse_model):
     wp, coarse, build = coarse_model
-    from newton._src.solvers.vbd.particle_vbd_kernels import (
-        evaluate_dihedral_angle_based_bending_force_hessian)
-    from newton._src.utils.mesh import (MeshAdjacencyData, get_vertex_adjacent_edge_id_order,
-                                        get_vertex_num_adjacent_edges)
-
-    @wp.kernel
-    def newton_bending(pos: wp.array(dtype=wp.vec3), edges: wp.array2d(dtype=wp.int32),
-                       rest_angle: wp.array(dtype=float), rest_length: wp.array(dtype=float),
-                       stiffness: wp.array(dtype=float), adj: MeshAdjacencyData,
-                       f_out: wp.array(dtype=wp.vec3), h_out: wp.array(dtype=wp.mat33)):
-        i = wp.tid()
-        f = wp.vec3(0.0)
-        h = wp.mat33(0.0)
-        for j in range(get_vertex_num_adjacent_edges(adj, i)):
-            e, order = get_vertex_adjacent_edge_id_order(adj, i, j)
-            if stiffness[e] > 0.0:
-                fe, he = evaluate_dihedral_angle_based_bending_force_hessian(
-                    e, order, pos, pos, edges, rest_angle, rest_length, stiffness[e], 0.0, 1.0)
-                f = f + fe
-                h = h + he
-        f_out[i] = f
-        h_out[i] = h
-
     model, solver = build()
     assert solver.bending_path == "own"
     n = model.particle_count
@@ -136,7 +113,7 @@ def test_matches_newtons_bending_on_a_gcd_coarse_mesh(coarse_model):
     pos = wp.array(coarse.welded_vertices / 100.0 + rng.normal(scale=0.01, size=(n, 3)),
                    dtype=wp.vec3)
     out = []
-    for kernel in (newton_bending, None):
+    for kernel in (newton_bending_kernel(wp), None):
         f = wp.zeros(n, dtype=wp.vec3)
         h = wp.zeros(n, dtype=wp.mat33)
         common = [pos, model.edge_indices, model.edge_rest_angle, model.edge_rest_length,

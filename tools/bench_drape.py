@@ -7,6 +7,7 @@
     python tools/bench_drape.py bound DESIGN...       # the body query's distance bound on / off
     python tools/bench_drape.py variants DESIGN... --variant NAME:K=V,... [--variant ...]
     python tools/bench_drape.py crossings DIR...       # GCD's intersection counts both ways, timed
+    python tools/bench_drape.py vbd DESIGN...          # the coarse VBD stage, our bending / Newton's
 
 ``fidelity`` drapes each GCD sample's own ``_boxmesh.ply`` on its own body and compares with its
 ``_sim.ply`` (same vertex order): Chamfer distance (mean of both directions' mean nearest
@@ -26,7 +27,10 @@ variant being NewtonConfig settings laid over both recipes (over the recipe's ow
 --variant now:`` puts the settle and late substeps of the code before beside the defaults. The
 coarse VBD stage, which no settle or late field changes, is simulated once per design and its
 seconds given apart; each variant's settle and late phase are timed in the same process, one
-after the other. Prints
+after the other. ``vbd`` puts VBD's dihedral bending on our kernel (``vbd_bending=own``, the
+default) beside Newton's evaluation (``newton``) on each design's 3 cm coarse mesh: the force and
+Hessian difference on a crumpled state, milliseconds per substep (alternating, 2 rounds), and
+the whole coarse stage of coarse-vbd each way (seconds, frames, the crossings it carries). Prints
 Markdown tables; timings depend on the machine's load (printed with ``uptime``'s load average).
 """
 
@@ -567,6 +571,90 @@ def _acceptance_tables(recs, done, failed):
                       f"{np.percentile(lf, 90):.0f} / {lf.max():.0f}; {sec:.0f} s in all")
 
 
+def vbd(args):
+    """The coarse VBD stage with our bending kernel beside Newton's, per design."""
+    from dataclasses import replace
+
+    from gcdts.drape.boxmesh import build_box_mesh
+    from gcdts.drape.job import body_and_waist, box_mesh_for, find_jobs
+    from gcdts.drape.newton_solver import NewtonConfig, _build, _warp
+    from gcdts.drape.pipeline import RECIPES, _coarse_stage, rest_coordinates
+
+    wp = _warp()
+    import newton
+    print(f"<!-- {_load()} -->")
+    print("| design | coarse vertices | force / Hessian rel. diff | ms per substep own / newton | "
+          "ratio | coarse stage s own / newton | ratio | frames own / newton | carried self "
+          "crossings own / newton |")
+    print("|---|---|---|---|---|---|---|---|---|")
+    payload = {"body_dirs": [args.body_dir]}
+    sub_r, stage_r = [], []
+    for spec in args.designs:
+        for job in find_jobs([spec]):
+            pattern, box, _ = box_mesh_for(job, payload)
+            body, _, _, _, waist = body_and_waist(job, pattern, payload)
+            coarse = build_box_mesh(pattern, 3.0, own_vertex=False)
+            ms = {"own": [], "newton": []}
+            built = {}
+            for mode in ("own", "newton", "own", "newton"):
+                cfg = replace(NewtonConfig(), **RECIPES["coarse-vbd"], vbd_bending=mode)
+                model, solver = _build(cfg, wp, newton, coarse.welded_vertices / 100.0,
+                                       coarse.welded_faces, rest_coordinates(coarse) / 100.0,
+                                       coarse.faces)
+                built[mode] = (model, solver)
+                model.set_gravity((0.0, -9.81, 0.0))
+                s0, s1, control = model.state(), model.state(), model.control()
+                solver.step(s0, s1, control, None, 1.0 / 300.0)   # compiles, records
+                t = time.perf_counter()
+                for _ in range(40):
+                    s0.clear_forces()
+                    solver.step(s0, s1, control, None, 1.0 / 300.0)
+                    s0, s1 = s1, s0
+                ms[mode].append(1e3 * (time.perf_counter() - t) / 40)
+            diff = _bending_difference(wp, coarse, *built["own"])
+            own, nw = min(ms["own"]), min(ms["newton"])
+            stage = {}
+            for mode in ("own", "newton"):
+                cfg = replace(NewtonConfig(), **RECIPES["coarse-vbd"], vbd_bending=mode)
+                t = time.perf_counter()
+                _, cres, _, _, _, carried = _coarse_stage(box, body.vertices, body.faces, cfg, waist)
+                stage[mode] = (time.perf_counter() - t, cres.frames, carried)
+            sub_r.append(own / nw)
+            stage_r.append(stage["own"][0] / stage["newton"][0])
+            print(f"| {job.sample_id} | {coarse.n_orig} | {diff[0]:.1e} / {diff[1]:.1e} | "
+                  f"{own:.1f} / {nw:.1f} | {own / nw:.2f} | {stage['own'][0]:.1f} / "
+                  f"{stage['newton'][0]:.1f} | {stage_r[-1]:.2f} | {stage['own'][1]} / "
+                  f"{stage['newton'][1]} | {stage['own'][2]} / {stage['newton'][2]} |", flush=True)
+    print(f"\nratio own / newton, median over {len(sub_r)}: per substep {np.median(sub_r):.2f}, "
+          f"coarse stage {np.median(stage_r):.2f}")
+
+
+def _bending_difference(wp, coarse, model, solver):
+    """max |ours − Newton's| / max |Newton's| of the bending force and Hessian on the coarse
+    mesh with every vertex moved by ~1 cm (Newton's evaluation through its own solver: the
+    solver's force / Hessian buffers after one Newton iteration of bending alone would need its
+    internals, so the two kernels are compared directly)."""
+    from gcdts.drape.vbd_bending import _bending_kernel, newton_bending_kernel
+    n = model.particle_count
+    rng = np.random.default_rng(1)
+    pos = wp.array(coarse.welded_vertices / 100.0 + rng.normal(scale=0.01, size=(n, 3)),
+                   dtype=wp.vec3)
+    common = [pos, model.edge_indices, model.edge_rest_angle, model.edge_rest_length,
+              solver._bend_stiffness, solver.particle_adjacency]
+    out = []
+    for own in (True, False):
+        f, h = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=wp.mat33)
+        if own:
+            wp.launch(_bending_kernel(wp), n,
+                      [wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32), *common, f, h])
+        else:
+            wp.launch(newton_bending_kernel(wp), n, [*common, f, h])
+        out.append((f.numpy(), h.numpy()))
+    (fo, ho), (fn, hn) = out
+    return (float(np.abs(fo - fn).max() / np.abs(fn).max()),
+            float(np.abs(ho - hn).max() / np.abs(hn).max()))
+
+
 def main():
     ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawTextHelpFormatter)
     sub = ap.add_subparsers(dest="cmd", required=True)
@@ -599,6 +687,9 @@ def main():
     cr = sub.add_parser("crossings")
     cr.add_argument("dirs", nargs="+", help="garment folders, or folders of them")
     cr.add_argument("--body-dir", default=str(BODIES))
+    vb = sub.add_parser("vbd")
+    vb.add_argument("designs", nargs="+", help="GCD spec folders or files")
+    vb.add_argument("--body-dir", default=str(BODIES))
     p = sub.add_parser("profile")
     p.add_argument("--top", type=int, default=25)
     p.add_argument("drape_args", nargs=argparse.REMAINDER,
@@ -614,7 +705,7 @@ def main():
 
     with one_blas_thread():   # a drape uses one core, as in gcdts drape's workers
         {"fidelity": fidelity, "manifest": manifest, "profile": profile,
-         "variants": variants, "crossings": crossings}[args.cmd](args)
+         "variants": variants, "crossings": crossings, "vbd": vbd}[args.cmd](args)
 
 
 if __name__ == "__main__":

@@ -160,6 +160,10 @@ class NewtonConfig:
                                       # 1: every substep, Newton's own schedule
     late_substeps: int = 0            # > 0: substeps per frame in the late self-collision
                                       # (instead of substeps)
+    late_iterations: int = 0          # > 0: Style3D non-linear iterations per substep in the
+                                      # late self-collision (instead of iterations)
+    late_linear_iterations: int = 0   # > 0: its PCG iterations per non-linear iteration
+                                      # (instead of Style3D's 10)
     floor: bool = False               # keep the cloth above the body's lowest point (the floor)
     coarse_spacing: float = 0.0       # cm: > 0 drapes a box mesh at this spacing first, then
                                       # settles the full mesh from it (gcdts.drape.pipeline)
@@ -169,6 +173,8 @@ class NewtonConfig:
     settle_substeps: int = 0          # > 0: substeps per frame of that full-mesh settle (and its
                                       # late self-collision unless late_substeps) instead of
                                       # substeps
+    settle_iterations: int = 0        # > 0: Style3D non-linear iterations per substep of that
+                                      # settle (instead of iterations)
     settle_frames: int = 200          # at most this many frames of that full-mesh settle
                                       # (Style3D; at least 20, until settled; with the body's
                                       # Coulomb friction most GCD designs measured came to GCD's
@@ -635,6 +641,10 @@ def simulate(positions: np.ndarray, faces: np.ndarray, panel_uv: np.ndarray,
         if late_start is not None and solver.collision is None:
             solver.collision = late_collision
             solver.collision.rebuild_bvh(state0.particle_q)
+            if cfg.late_iterations > 0:
+                solver.config.iterations = cfg.late_iterations
+            if cfg.late_linear_iterations > 0:
+                solver.config.linear_iterations = cfg.late_linear_iterations
         if late_start is not None and 0 < cfg.late_soften_after == frame - late_start - 1:
             c = solver.collision
             c.stiff_vf, c.stiff_ee, c.stiff_ef = (c.stiff_vf * cfg.late_soft_scale,

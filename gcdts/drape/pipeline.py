@@ -138,12 +138,14 @@ def drape_box_mesh(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarr
 SETTLE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
                       "late_soften_after", "late_soft_scale", "late_body_contact",
                       "late_body_radius", "late_broadphase_every", "late_substeps",
+                      "late_iterations", "late_linear_iterations", "settle_iterations",
                       "settle_frames", "settle_substeps", "body_friction")
 # of those, the fields only a late self-collision reads: a settle differing from an earlier one
 # only in them starts its late phase where the earlier one ended (its settle is the same)
 LATE_ONLY_FIELDS = ("self_contact", "self_contact_last", "style3d_contact_radius",
                     "late_soften_after", "late_soft_scale", "late_body_contact",
-                    "late_body_radius", "late_broadphase_every", "late_substeps")
+                    "late_body_radius", "late_broadphase_every", "late_substeps",
+                    "late_iterations", "late_linear_iterations")
 
 
 def _coarse_stage(box: BoxMesh, body_vertices: np.ndarray, body_faces: np.ndarray, cfg,
@@ -218,6 +220,7 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
         box, body_vertices, body_faces, cfg, waist_cm, cache)
     settle = replace(cfg, solver="style3d", coarse_spacing=0.0, sew_frames=0, sew_gravity=1.0,
                      substeps=cfg.settle_substeps or cfg.substeps,
+                     iterations=cfg.settle_iterations or cfg.iterations,
                      smooth_iterations=0, grow_start=0, grow_end=0, attach_floor_from=10**9,
                      attach_pull=0.0,
                      max_frames=cfg.settle_frames, min_frames=min(20, cfg.settle_frames))
@@ -306,6 +309,13 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 #   the late phase 1.9-2.9x, the same designs passing; rand_0O9URARTRE, not at rest after 200
 #   late frames at 5, is at rest after 69. On the 100 designs: median 91 -> 46 s, 94 -> 93 pass
 #   (docs/benchmarks.md).
+# - Fewer Style3D non-linear iterations a substep (4 before; at 2 substeps a frame the implicit
+#   step stays stable, and a frame costs about its iterations): the coarse recipes' settle 2
+#   (settle_iterations), the contact recipes' late phase 1 (late_iterations). Side by side
+#   (tools/bench_drape.py variants, 6 GCD designs, every one passing in every variant): the
+#   late phase at 1 / 2 / 4 iterations 9-26 / 12-29 / 13-43 s; the settle at 2 against 4
+#   1.5-5 s less a design, at 1 against 2 no clear gain (-2 to +1 s). contact-fine-vbd keeps 4
+#   in its late phase (Newton's schedule, for the garments the others leave moving).
 # - contact-fine-vbd (fourth, for self intersections): contact-vbd's late self-collision at
 #   Newton's own schedule, 5 substeps a frame and the broad phase every substep (the late phase
 #   before the fewer substeps above), for the garments the two faster contact recipes leave
@@ -319,15 +329,17 @@ def _coarse_then_fine(box: BoxMesh, rest: np.ndarray, attach: np.ndarray,
 SNAP_SEWING = {"sew_frames": 0, "sew_gravity": 1.0, "grow_start": 10, "grow_end": 60,
                "attach_floor_from": 10_000}
 COARSE_VBD = {"solver": "vbd", "coarse_spacing": 3.0, "floor": True, "strain_limit": 0.0,
-              "body_friction": 0.5, "settle_substeps": 2}
+              "body_friction": 0.5, "settle_substeps": 2, "settle_iterations": 2}
 LIMITED_VBD = {**COARSE_VBD, "strain_limit": 0.05}      # NewtonConfig's default
 SOFT_VBD = {**LIMITED_VBD, "coarse_spacing": 2.0, "bend_ke": 0.1}
 HANG_VBD = {**SOFT_VBD, "coarse_frames": 300, "coarse_damping": 0.01}
 CONTACT_VBD = {**COARSE_VBD, "self_contact": True, "self_contact_last": 200,
                "style3d_contact_radius": 0.0015, "late_soften_after": 60,
-               "late_body_contact": 0.5, "late_substeps": 2, "late_broadphase_every": 2}
+               "late_body_contact": 0.5, "late_substeps": 2, "late_broadphase_every": 2,
+               "late_iterations": 1}
 CONTACT_PLAIN_VBD = {**CONTACT_VBD, "late_body_contact": 0.0}
-CONTACT_FINE_VBD = {**CONTACT_VBD, "late_substeps": 5, "late_broadphase_every": 1}
+CONTACT_FINE_VBD = {**CONTACT_VBD, "late_substeps": 5, "late_broadphase_every": 1,
+                    "late_iterations": 4}
 RECIPES = {"staged": {}, "snap": SNAP_SEWING, "coarse-vbd": COARSE_VBD,
            "limited-vbd": LIMITED_VBD, "soft-vbd": SOFT_VBD, "hang-vbd": HANG_VBD,
            "contact-vbd": CONTACT_VBD, "contact-plain-vbd": CONTACT_PLAIN_VBD,

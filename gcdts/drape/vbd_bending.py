@@ -60,24 +60,25 @@ def _bending_kernel(wp):
                 ev = b - a
                 n0 = wp.cross(a - o0, b - o0)
                 n1 = wp.cross(b - o1, a - o1)
-                l0 = wp.length(n0)
-                l1 = wp.length(n1)
+                q0 = wp.dot(n0, n0)
+                q1 = wp.dot(n1, n1)
                 le = wp.length(ev)
-                if l0 >= 1.0e-6 and l1 >= 1.0e-6 and le >= 1.0e-6:
-                    m0 = n0 / l0
-                    m1 = n1 / l1
-                    theta = wp.atan2(wp.dot(wp.cross(m0, m1), ev / le), wp.dot(m0, m1))
-                    w0 = n0 / (l0 * l0)
-                    w1 = n1 / (l1 * l1)
+                # Newton's degenerate cases: |n0|, |n1| or |e| below 1e-6
+                if q0 >= 1.0e-12 and q1 >= 1.0e-12 and le >= 1.0e-6:
+                    inv_le = 1.0 / le
+                    # atan2 of sin and cos both scaled by |n0| |n1| / |e|: no normalising
+                    theta = wp.atan2(wp.dot(wp.cross(n0, n1), ev), wp.dot(n0, n1) * le)
+                    w0 = n0 * (1.0 / q0)
+                    w1 = n1 * (1.0 / q1)
                     g = wp.vec3(0.0)
                     if order == 0:
                         g = -le * w0
                     elif order == 1:
                         g = -le * w1
                     elif order == 2:
-                        g = (wp.dot(b - o0, ev) / le) * w0 + (wp.dot(b - o1, ev) / le) * w1
+                        g = (wp.dot(b - o0, ev) * inv_le) * w0 + (wp.dot(b - o1, ev) * inv_le) * w1
                     else:
-                        g = (wp.dot(o0 - a, ev) / le) * w0 + (wp.dot(o1 - a, ev) / le) * w1
+                        g = (wp.dot(o0 - a, ev) * inv_le) * w0 + (wp.dot(o1 - a, ev) * inv_le) * w1
                     kl = k * rest_length[e]
                     f = f - kl * (theta - rest_angle[e]) * g
                     h = h + kl * wp.outer(g, g)
@@ -86,6 +87,43 @@ def _bending_kernel(wp):
 
     _KERNEL = add_bending
     return _KERNEL
+
+
+_NEWTON_KERNEL = None
+
+
+def newton_bending_kernel(wp):
+    """Newton's own bending evaluation of every vertex, with the same arguments as
+    :func:`_bending_kernel` but for ``ids`` (one thread a vertex) and writing (not adding) its
+    outputs: what our kernel is compared against (tests, ``tools/bench_drape.py vbd``)."""
+    global _NEWTON_KERNEL
+    if _NEWTON_KERNEL is not None:
+        return _NEWTON_KERNEL
+    from newton._src.solvers.vbd.particle_vbd_kernels import (
+        evaluate_dihedral_angle_based_bending_force_hessian)
+    from newton._src.utils.mesh import (MeshAdjacencyData, get_vertex_adjacent_edge_id_order,
+                                        get_vertex_num_adjacent_edges)
+
+    @wp.kernel
+    def newton_bending(pos: wp.array(dtype=wp.vec3), edges: wp.array2d(dtype=wp.int32),
+                       rest_angle: wp.array(dtype=float), rest_length: wp.array(dtype=float),
+                       stiffness: wp.array(dtype=float), adjacency: MeshAdjacencyData,
+                       forces: wp.array(dtype=wp.vec3), hessians: wp.array(dtype=wp.mat33)):
+        i = wp.tid()
+        f = wp.vec3(0.0)
+        h = wp.mat33(0.0)
+        for j in range(get_vertex_num_adjacent_edges(adjacency, i)):
+            e, order = get_vertex_adjacent_edge_id_order(adjacency, i, j)
+            if stiffness[e] > 0.0:
+                fe, he = evaluate_dihedral_angle_based_bending_force_hessian(
+                    e, order, pos, pos, edges, rest_angle, rest_length, stiffness[e], 0.0, 1.0)
+                f = f + fe
+                h = h + he
+        forces[i] = f
+        hessians[i] = h
+
+    _NEWTON_KERNEL = newton_bending
+    return _NEWTON_KERNEL
 
 
 def own_bending_applies(model, solver) -> str:
