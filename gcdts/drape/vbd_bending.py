@@ -1,8 +1,8 @@
 """Newton's ``SolverVBD`` with its dihedral bending evaluated by our own, cheaper kernel.
 
-Why: on the coarse stage's 3 cm box meshes, three quarters of a VBD substep is Newton's
-bending (``tools/bench_drape.py vbd``: 48 ms a substep of a 1,225-vertex skirt, 12 ms with the
-bending off). Each vertex of a colour visits the ~12 bending edges it belongs to (as an end or
+Why: on the coarse stage's 3 cm box meshes, three quarters of a VBD substep was Newton's
+bending (48 ms a substep of ``rand_BNWSZNFQ6F``'s 1,225-vertex coarse mesh, 12 ms with the
+bending off; ``tools/bench_drape.py vbd`` times our path against Newton's). Each vertex of a colour visits the ~12 bending edges it belongs to (as an end or
 as an opposite vertex) and, for each, Newton's evaluation builds the angle's derivatives with
 respect to all four of the edge's vertices from unit-normal derivative matrices, to use one.
 
@@ -26,7 +26,8 @@ contact, no springs, attachments, tetrahedra, rigid bodies, bending damping or c
 anything else is Newton's solver unchanged (:func:`make_vbd_solver`).
 """
 
-
+# (no ``from __future__ import annotations``: Warp reads the kernels' annotations as objects,
+# and MeshAdjacencyData is imported where the kernels are defined)
 
 _KERNEL = None
 
