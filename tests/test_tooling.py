@@ -202,3 +202,23 @@ def test_bench_drape_variants_refuses_a_field_of_the_shared_coarse_stage():
         assert bench_drape._parse_variant("now:") == ("now", {})
     finally:
         sys.path.remove(str(REPO / "tools"))
+
+
+def test_bench_drape_vbd_prints_both_bending_paths():
+    """``bench_drape.py vbd`` on a GCD design: one row with our bending beside Newton's (their
+    force difference at float precision, both substep timings); ``--no-stage`` skips the
+    whole coarse stages."""
+    spec = REPO.parent / "shared" / "data" / "gcd" / "specs" / "rand_BNWSZNFQ6F"
+    res = subprocess.run([sys.executable, str(REPO / "tools" / "bench_drape.py"), "vbd", str(spec),
+                          "--substeps", "2", "--no-stage"],
+                         capture_output=True, text=True, cwd=REPO, timeout=600)
+    assert res.returncode == 0, res.stderr
+    row = [line for line in res.stdout.splitlines() if line.startswith("| rand_BNWSZNFQ6F |")]
+    assert len(row) == 1
+    cells = [c.strip() for c in row[0].strip("|").split("|")]
+    force, hessian = (float(x) for x in cells[2].split(" / "))
+    assert force < 1e-5 and hessian < 1e-5
+    own, newton = (float(x) for x in cells[3].split(" / "))
+    assert own > 0 and newton > 0
+    assert "ratio own / newton, median over 1" in res.stdout
+

@@ -606,22 +606,22 @@ def vbd(args):
                 s0, s1, control = model.state(), model.state(), model.control()
                 solver.step(s0, s1, control, None, 1.0 / 300.0)   # compiles, records
                 t = time.perf_counter()
-                for _ in range(40):
+                for _ in range(args.substeps):
                     s0.clear_forces()
                     solver.step(s0, s1, control, None, 1.0 / 300.0)
                     s0, s1 = s1, s0
-                ms[mode].append(1e3 * (time.perf_counter() - t) / 40)
+                ms[mode].append(1e3 * (time.perf_counter() - t) / args.substeps)
             diff = _bending_difference(wp, coarse, *built["own"])
             own, nw = min(ms["own"]), min(ms["newton"])
-            stage = {}
-            for mode in ("own", "newton"):
+            stage = {"own": (float("nan"), "–", "–"), "newton": (float("nan"), "–", "–")}
+            for mode in (("own", "newton") if args.stage else ()):
                 cfg = replace(NewtonConfig(), **RECIPES["coarse-vbd"], vbd_bending=mode)
                 t = time.perf_counter()
                 _, cres, _, _, _, carried = _coarse_stage(box, body.vertices, body.faces, cfg, waist)
                 stage[mode] = (time.perf_counter() - t, cres.frames, carried)
             sub_r.append(own / nw)
             stage_r.append(stage["own"][0] / stage["newton"][0])
-            print(f"| {job.sample_id} | {coarse.n_orig} | {diff[0]:.1e} / {diff[1]:.1e} | "
+            print(f"| {job.id} | {coarse.n_orig} | {diff[0]:.1e} / {diff[1]:.1e} | "
                   f"{own:.1f} / {nw:.1f} | {own / nw:.2f} | {stage['own'][0]:.1f} / "
                   f"{stage['newton'][0]:.1f} | {stage_r[-1]:.2f} | {stage['own'][1]} / "
                   f"{stage['newton'][1]} | {stage['own'][2]} / {stage['newton'][2]} |", flush=True)
@@ -690,6 +690,9 @@ def main():
     vb = sub.add_parser("vbd")
     vb.add_argument("designs", nargs="+", help="GCD spec folders or files")
     vb.add_argument("--body-dir", default=str(BODIES))
+    vb.add_argument("--substeps", type=int, default=40, help="substeps timed per round")
+    vb.add_argument("--no-stage", dest="stage", action="store_false",
+                    help="skip the whole coarse stage each way (the substep timing only)")
     p = sub.add_parser("profile")
     p.add_argument("--top", type=int, default=25)
     p.add_argument("drape_args", nargs=argparse.REMAINDER,

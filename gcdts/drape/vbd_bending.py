@@ -2,9 +2,10 @@
 
 Why: on the coarse stage's 3 cm box meshes, three quarters of a VBD substep was Newton's
 bending (48 ms a substep of ``rand_BNWSZNFQ6F``'s 1,225-vertex coarse mesh, 12 ms with the
-bending off; ``tools/bench_drape.py vbd`` times our path against Newton's). Each vertex of a colour visits the ~12 bending edges it belongs to (as an end or
-as an opposite vertex) and, for each, Newton's evaluation builds the angle's derivatives with
-respect to all four of the edge's vertices from unit-normal derivative matrices, to use one.
+bending off; ``tools/bench_drape.py vbd`` times our path against Newton's). Each vertex of a
+colour visits the ~12 bending edges it belongs to (as an end or as an opposite vertex) and, for
+each, Newton's evaluation builds the angle's derivatives with respect to all four of the edge's
+vertices from unit-normal derivative matrices, to use one.
 
 What this evaluates instead, for the vertex at hand only, is the same energy
 ``E = ½ k L (θ − θ₀)²`` per interior edge (``k`` the edge's bending stiffness, ``L`` its rest
