@@ -127,7 +127,7 @@ class NewtonConfig:
     vbd_iterations: int = 10          # VBD sweeps per substep
     vbd_bending: str = "own"          # VBD's dihedral bending: "own" (gcdts.drape.vbd_bending:
                                       # the same energy, each vertex's own gradient in closed
-                                      # form, ~3x faster a substep on the coarse meshes) or
+                                      # form, ~2.5x faster a substep on the coarse meshes) or
                                       # "newton" (Newton's evaluation)
     self_contact: bool = False        # VBD cloth-cloth contact (Newton's particle self-contact:
                                       # vertex-triangle and edge-edge, within self_contact_radius)
