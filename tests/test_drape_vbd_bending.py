@@ -13,7 +13,7 @@ import pytest
 from gcdts.drape.boxmesh import build_box_mesh
 from gcdts.drape.newton_solver import NewtonConfig, _build, _warp
 from gcdts.drape.pipeline import RECIPES, rest_coordinates
-from gcdts.drape.vbd_bending import _bending_kernel, make_vbd_solver, newton_bending_kernel
+from gcdts.drape.vbd_bending import _bending_kernel, both_bendings, make_vbd_solver
 from gcdts.pattern import load_pattern
 
 SPECS = Path(__file__).resolve().parents[2] / "shared" / "data" / "gcd" / "specs"
@@ -110,21 +110,8 @@ def test_matches_newtons_bending_on_a_gcd_coarse_mesh(coarse_model):
     n = model.particle_count
     # crumple the mesh so that every hinge bends (the rest shape is flat: θ₀ = 0)
     rng = np.random.default_rng(1)
-    pos = wp.array(coarse.welded_vertices / 100.0 + rng.normal(scale=0.01, size=(n, 3)),
-                   dtype=wp.vec3)
-    out = []
-    for kernel in (newton_bending_kernel(wp), None):
-        f = wp.zeros(n, dtype=wp.vec3)
-        h = wp.zeros(n, dtype=wp.mat33)
-        common = [pos, model.edge_indices, model.edge_rest_angle, model.edge_rest_length,
-                  solver._bend_stiffness]
-        if kernel is None:
-            wp.launch(_bending_kernel(wp), n, [wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32),
-                                               *common, solver.particle_adjacency, f, h])
-        else:
-            wp.launch(kernel, n, [*common, solver.particle_adjacency, f, h])
-        out.append((f.numpy(), h.numpy()))
-    (fn, hn), (fo, ho) = out
+    pos = coarse.welded_vertices / 100.0 + rng.normal(scale=0.01, size=(n, 3))
+    (fo, ho), (fn, hn) = both_bendings(wp, model, solver, pos)
     assert np.abs(fn).max() > 0
     assert np.abs(fo - fn).max() <= 1e-5 * np.abs(fn).max()
     assert np.abs(ho - hn).max() <= 1e-5 * np.abs(hn).max()

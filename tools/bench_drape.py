@@ -631,26 +631,11 @@ def vbd(args):
 
 def _bending_difference(wp, coarse, model, solver):
     """max |ours − Newton's| / max |Newton's| of the bending force and Hessian on the coarse
-    mesh with every vertex moved by ~1 cm (Newton's evaluation through its own solver: the
-    solver's force / Hessian buffers after one Newton iteration of bending alone would need its
-    internals, so the two kernels are compared directly)."""
-    from gcdts.drape.vbd_bending import _bending_kernel, newton_bending_kernel
-    n = model.particle_count
+    mesh with every vertex moved by ~1 cm."""
+    from gcdts.drape.vbd_bending import both_bendings
     rng = np.random.default_rng(1)
-    pos = wp.array(coarse.welded_vertices / 100.0 + rng.normal(scale=0.01, size=(n, 3)),
-                   dtype=wp.vec3)
-    common = [pos, model.edge_indices, model.edge_rest_angle, model.edge_rest_length,
-              solver._bend_stiffness, solver.particle_adjacency]
-    out = []
-    for own in (True, False):
-        f, h = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=wp.mat33)
-        if own:
-            wp.launch(_bending_kernel(wp), n,
-                      [wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32), *common, f, h])
-        else:
-            wp.launch(newton_bending_kernel(wp), n, [*common, f, h])
-        out.append((f.numpy(), h.numpy()))
-    (fo, ho), (fn, hn) = out
+    pos = coarse.welded_vertices / 100.0 + rng.normal(scale=0.01, size=(model.particle_count, 3))
+    (fo, ho), (fn, hn) = both_bendings(wp, model, solver, pos)
     return (float(np.abs(fo - fn).max() / np.abs(fn).max()),
             float(np.abs(ho - hn).max() / np.abs(hn).max()))
 

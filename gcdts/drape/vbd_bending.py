@@ -30,6 +30,8 @@ anything else is Newton's solver unchanged (:func:`make_vbd_solver`).
 # (no ``from __future__ import annotations``: Warp reads the kernels' annotations as objects,
 # and MeshAdjacencyData is imported where the kernels are defined)
 
+import numpy as np
+
 _KERNEL = None
 
 BENDING_MODES = ("own", "newton")
@@ -126,6 +128,26 @@ def newton_bending_kernel(wp):
 
     _NEWTON_KERNEL = newton_bending
     return _NEWTON_KERNEL
+
+
+def both_bendings(wp, model, solver, positions):
+    """Our bending and Newton's evaluated on ``positions`` (m, one row a vertex of ``model``,
+    ``solver`` on our path) → ((our forces, our Hessians), (Newton's forces, Newton's
+    Hessians)) as numpy arrays: what the tests and ``tools/bench_drape.py vbd`` compare."""
+    n = model.particle_count
+    pos = wp.array(positions, dtype=wp.vec3)
+    common = [pos, model.edge_indices, model.edge_rest_angle, model.edge_rest_length,
+              solver._bend_stiffness, solver.particle_adjacency]
+    out = []
+    for ours in (True, False):
+        f, h = wp.zeros(n, dtype=wp.vec3), wp.zeros(n, dtype=wp.mat33)
+        if ours:
+            wp.launch(_bending_kernel(wp), n,
+                      [wp.array(np.arange(n, dtype=np.int32), dtype=wp.int32), *common, f, h])
+        else:
+            wp.launch(newton_bending_kernel(wp), n, [*common, f, h])
+        out.append((f.numpy(), h.numpy()))
+    return out[0], out[1]
 
 
 def own_bending_applies(model, solver) -> str:
